@@ -1,0 +1,300 @@
+"""Mecanum-base kinematics and nominal dynamics (paper eqs. 1-19).
+
+Pure numpy: no ROS, no time source. Wheel order everywhere is 1 front-left,
+2 front-right, 3 rear-left, 4 rear-right (the paper's ``J_r``, eq. 4).
+
+Frames (REP-103): ``x`` forward, ``y`` left, ``phi`` counter-clockwise yaw of
+``base_link`` in ``odom``. "Body" quantities are in ``base_link`` axes,
+"world" quantities in ``odom`` axes.
+
+Two typos of the paper are corrected here (see DESIGN.md and README):
+
+* eq. (11): ``B_j = J_z r^2 / (16 (L + l)^2)`` -- the printed ``(L + l)`` has
+  the wrong units; the squared form is what the kinetic energy (eq. 6) gives.
+  The printed ``M[3, 1]`` (row 4, column 2) is ``-B_j`` but the matrix is a
+  Hessian of the kinetic energy and must be symmetric: it is ``+B_j``. We
+  build ``M = J_r^T diag(m, m, J_z) J_r + J_w I`` which is exactly eq. (6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from mwmr_control.validation import require_positive, require_non_negative
+
+#: Null-space direction of ``J_r``: ``w1 + w2 - w3 - w4 = 0`` is the coupling
+#: constraint every physically consistent set of wheel speeds satisfies.
+COUPLING_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class MecanumParams:
+    """Physical parameters of a four-wheel Mecanum base.
+
+    Attributes
+    ----------
+    wheel_radius_m : float
+        ``r`` [m]. Paper §6: 0.05 m.
+    half_length_m : float
+        ``L`` [m], distance from the centre to the wheel axle line along x.
+        Paper §6: 0.35 m.
+    half_width_m : float
+        ``l`` [m], distance from the centre to the wheel along y. Paper §6: 0.25 m.
+    mass_kg : float
+        ``m`` [kg]. Not given by the paper; 20 kg is a typical small
+        Mecanum base of 0.7 m x 0.5 m (our choice).
+    yaw_inertia_kg_m2 : float
+        ``J_z`` [kg m^2]. Not given; a uniform 20 kg plate of 0.7 m x 0.5 m
+        has ``m (a^2 + b^2) / 12 = 1.23`` kg m^2 (our choice).
+    wheel_inertia_kg_m2 : float
+        ``J_w`` [kg m^2] of one wheel about its axle. Not given; a 0.5 kg
+        disc of radius 0.05 m: ``0.5 * 0.5 * 0.05^2 = 6.25e-4`` (our choice).
+    viscous_friction_n_m_s : float
+        ``D_theta`` [N m s / rad], wheel viscous friction. Not given; 0.01
+        (our choice: small geared hub motor).
+    static_friction_n_m : float
+        ``f`` [N m], Coulomb friction per wheel. Not given; 0.0 by default so
+        that the nominal model matches eq. (12) with ``f = 0``; set it to add
+        a smoothed Coulomb term ``f tanh(w / 0.05)`` to the nominal model.
+    """
+
+    wheel_radius_m: float = 0.05
+    half_length_m: float = 0.35
+    half_width_m: float = 0.25
+    mass_kg: float = 20.0
+    yaw_inertia_kg_m2: float = 1.23
+    wheel_inertia_kg_m2: float = 6.25e-4
+    viscous_friction_n_m_s: float = 0.01
+    static_friction_n_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        require_positive("wheel_radius_m", self.wheel_radius_m, upper=1.0)
+        require_positive("half_length_m", self.half_length_m, upper=10.0)
+        require_positive("half_width_m", self.half_width_m, upper=10.0)
+        require_positive("mass_kg", self.mass_kg, upper=1e5)
+        require_positive("yaw_inertia_kg_m2", self.yaw_inertia_kg_m2, upper=1e5)
+        require_positive("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2, upper=1e3)
+        require_non_negative("viscous_friction_n_m_s", self.viscous_friction_n_m_s, upper=1e3)
+        require_non_negative("static_friction_n_m", self.static_friction_n_m, upper=1e3)
+
+    @property
+    def lever_m(self) -> float:
+        """``l + L`` [m]."""
+        return self.half_length_m + self.half_width_m
+
+    def with_changes(self, **changes: float) -> "MecanumParams":
+        """Return a copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+# Smoothing speed of the Coulomb friction sign [rad/s]: avoids chattering of
+# the nominal wheel model around zero speed.
+STATIC_FRICTION_SMOOTHING_RAD_S = 0.05
+
+
+def wheel_to_body_jacobian(params: MecanumParams) -> np.ndarray:
+    """``J_r`` of eq. (4): body twist = ``J_r @ w``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 4)
+        Maps wheel speeds [rad/s] to (v_x [m/s], v_y [m/s], omega [rad/s]).
+    """
+    r, k = params.wheel_radius_m, 1.0 / params.lever_m
+    return (r / 4.0) * np.array(
+        [
+            [1.0, 1.0, 1.0, 1.0],
+            [-1.0, 1.0, 1.0, -1.0],
+            [-k, k, -k, k],
+        ]
+    )
+
+
+def body_to_wheel_jacobian(params: MecanumParams) -> np.ndarray:
+    """``J_v`` of eq. (46): wheel speeds = ``J_v @ body twist``.
+
+    ``J_r @ J_v = I_3`` and ``J_v`` is the Moore-Penrose inverse of ``J_r``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 3)
+    """
+    r, lev = params.wheel_radius_m, params.lever_m
+    return (1.0 / r) * np.array(
+        [
+            [1.0, -1.0, -lev],
+            [1.0, 1.0, lev],
+            [1.0, 1.0, -lev],
+            [1.0, -1.0, lev],
+        ]
+    )
+
+
+def rotation(phi: float) -> np.ndarray:
+    """Planar rotation ``D(phi)`` of eqs. (5), (33), (48), shape (3, 3).
+
+    Maps a body twist (v_x, v_y, omega) to world velocity (x_dot, y_dot, phi_dot).
+    """
+    c, s = np.cos(phi), np.sin(phi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def body_to_world(phi: float, twist_body: np.ndarray) -> np.ndarray:
+    """World velocity (3,) from a body twist (3,) at heading ``phi`` [rad]."""
+    c, s = np.cos(phi), np.sin(phi)
+    vx, vy, w = twist_body
+    return np.array([c * vx - s * vy, s * vx + c * vy, w])
+
+
+def world_to_body(phi: float, velocity_world: np.ndarray) -> np.ndarray:
+    """Body twist (3,) from a world velocity (3,) at heading ``phi`` [rad]."""
+    c, s = np.cos(phi), np.sin(phi)
+    xd, yd, w = velocity_world
+    return np.array([c * xd + s * yd, -s * xd + c * yd, w])
+
+
+def world_jacobian(params: MecanumParams, phi: float) -> np.ndarray:
+    """``J(phi)`` of eq. (13): ``r * wheel speeds = J(phi) @ world velocity``.
+
+    Equals ``r * J_v @ D(phi)^T``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 3)
+    """
+    pa = phi + np.pi / 4.0
+    sq2 = np.sqrt(2.0)
+    sa, ca = sq2 * np.sin(pa), sq2 * np.cos(pa)
+    lev = params.lever_m
+    return np.array([[sa, -ca, -lev], [ca, sa, lev], [ca, sa, -lev], [sa, -ca, lev]])
+
+
+def world_jacobian_derivative(params: MecanumParams, phi: float, phi_dot: float) -> np.ndarray:
+    """Time derivative ``dJ/dt = dJ/dphi * phi_dot`` of eq. (13), shape (4, 3)."""
+    pa = phi + np.pi / 4.0
+    sq2 = np.sqrt(2.0)
+    dsa, dca = sq2 * np.cos(pa) * phi_dot, -sq2 * np.sin(pa) * phi_dot
+    return np.array([[dsa, -dca, 0.0], [dca, dsa, 0.0], [dca, dsa, 0.0], [dsa, -dca, 0.0]])
+
+
+def inertia_matrix(params: MecanumParams) -> np.ndarray:
+    """Wheel-space inertia ``M`` of eq. (11) [kg m^2], shape (4, 4), symmetric.
+
+    Built from the kinetic energy of eq. (6) as
+    ``J_r^T diag(m, m, J_z) J_r + J_w I``; see the module docstring for the
+    paper's typos this corrects.
+    """
+    jr = wheel_to_body_jacobian(params)
+    body_inertia = np.diag([params.mass_kg, params.mass_kg, params.yaw_inertia_kg_m2])
+    return jr.T @ body_inertia @ jr + params.wheel_inertia_kg_m2 * np.eye(4)
+
+
+def coupling_residual(wheel_speeds: np.ndarray) -> np.ndarray:
+    """``w1 + w2 - w3 - w4`` [rad/s] for wheel speeds of shape (..., 4)."""
+    w = np.asarray(wheel_speeds)
+    return w[..., 0] + w[..., 1] - w[..., 2] - w[..., 3]
+
+
+def project_to_feasible_wheels(params: MecanumParams, wheel_speeds: np.ndarray) -> np.ndarray:
+    """Orthogonal projection of wheel speeds (4,) onto the range of ``J_v``.
+
+    Removes the component along ``COUPLING_DIRECTION`` so that the coupling
+    constraint holds to rounding error; the body twist ``J_r w`` is unchanged.
+    """
+    del params  # the null direction does not depend on the geometry
+    w = np.asarray(wheel_speeds, dtype=float)
+    n = COUPLING_DIRECTION
+    return w - (n @ w) / 4.0 * n
+
+
+class NominalDynamics:
+    """Nominal dynamics ``x_dot = A x + B u (+ c)`` of eqs. (12)-(15).
+
+    State ``x = (x, y, phi, x_dot, y_dot, phi_dot)`` in world axes [m, rad,
+    m/s, rad/s]; input ``u`` = four wheel torques [N m].
+
+    Parameters
+    ----------
+    params : MecanumParams
+    """
+
+    def __init__(self, params: MecanumParams) -> None:
+        self.params = params
+        self.inertia = inertia_matrix(params)
+        self.inertia_inv = np.linalg.inv(self.inertia)
+        self.jr = wheel_to_body_jacobian(params)
+        self.jv = body_to_wheel_jacobian(params)
+
+    def continuous(self, phi: float, phi_dot: float) -> tuple[np.ndarray, np.ndarray]:
+        """``A(phi, phi_dot)`` (6, 6) and ``B(phi)`` (6, 4) of eq. (15)."""
+        p = self.params
+        jac = world_jacobian(p, phi)
+        jac_pinv = rotation(phi) @ self.jr / p.wheel_radius_m  # J^+ = D J_r / r
+        jac_dot = world_jacobian_derivative(p, phi, phi_dot)
+        a = np.zeros((6, 6))
+        a[0:3, 3:6] = np.eye(3)
+        a[3:6, 3:6] = -(jac_pinv @ jac_dot + p.viscous_friction_n_m_s * jac_pinv @ self.inertia_inv @ jac)
+        b = np.zeros((6, 4))
+        b[3:6, :] = p.wheel_radius_m * jac_pinv @ self.inertia_inv
+        return a, b
+
+    def discrete(
+        self, phi: float, phi_dot: float, sample_time_s: float, semi_implicit: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``G_k`` (6, 6) and ``H_k`` (6, 4) of eq. (18).
+
+        ``semi_implicit=False`` is eq. (19) as printed, forward Euler:
+        ``G = I + T A``, ``H = T B``. ``semi_implicit=True`` (default) is the
+        semi-implicit (symplectic) Euler step that matches how eq. (45)
+        applies the command: ``w(k)``, which already contains ``u(k)``, drives
+        the wheels over ``[t_k, t_{k+1}]``, so the position advances with the
+        *new* velocity, ``p_{k+1} = p_k + T v_{k+1}``. With forward Euler the
+        prediction lags the plant by one sample and the MPC cuts corners.
+        """
+        a, b = self.continuous(phi, phi_dot)
+        g = np.eye(6) + sample_time_s * a
+        h = sample_time_s * b
+        if semi_implicit:
+            g[0:3, 3:6] = sample_time_s * g[3:6, 3:6]
+            h[0:3, :] = sample_time_s * h[3:6, :]
+        return g, h
+
+    def friction_torque(self, wheel_speeds: np.ndarray) -> np.ndarray:
+        """Nominal friction torque ``D_theta w + f tanh(w / w_s)`` (4,) [N m]."""
+        p = self.params
+        torque = p.viscous_friction_n_m_s * wheel_speeds
+        if p.static_friction_n_m > 0.0:
+            torque = torque + p.static_friction_n_m * np.tanh(wheel_speeds / STATIC_FRICTION_SMOOTHING_RAD_S)
+        return torque
+
+    def static_friction_drift(self, phi: float, wheel_speeds: np.ndarray, sample_time_s: float) -> np.ndarray:
+        """Affine term (6,) the Coulomb friction adds to ``x_{k+1}`` over one sample."""
+        p = self.params
+        drift = np.zeros(6)
+        if p.static_friction_n_m > 0.0:
+            coulomb = p.static_friction_n_m * np.tanh(wheel_speeds / STATIC_FRICTION_SMOOTHING_RAD_S)
+            drift[3:6] = -sample_time_s * rotation(phi) @ self.jr @ self.inertia_inv @ coulomb
+        return drift
+
+    def integrate_wheel_speeds(
+        self, wheel_speeds: np.ndarray, torques: np.ndarray, sample_time_s: float
+    ) -> np.ndarray:
+        """One Euler step of the nominal wheel dynamics (eq. 10), projected.
+
+        ``w(k) = P [w(k-1) + T M^-1 (u(k) - D_theta w(k-1) - f)]`` where ``P``
+        projects onto the coupling-consistent wheel speeds (range of ``J_v``).
+        This is the nominal part of eq. (45) as DESIGN.md §4 reads it.
+
+        Parameters
+        ----------
+        wheel_speeds : numpy.ndarray, shape (4,)
+            ``w_nom(k-1)`` [rad/s].
+        torques : numpy.ndarray, shape (4,)
+            ``u(k)`` [N m].
+        sample_time_s : float
+            ``T`` [s].
+        """
+        accel = self.inertia_inv @ (torques - self.friction_torque(wheel_speeds))
+        return project_to_feasible_wheels(self.params, wheel_speeds + sample_time_s * accel)

@@ -1,0 +1,399 @@
+"""Model predictive controller on the nominal dynamics (paper eqs. 18-31).
+
+The decision vector is the stacked input increment
+``du = (du_0, ..., du_{Nc-1})`` of length ``4 Nc`` [N m per sample]
+(eq. 21). Inputs beyond the control horizon are held: ``du_j = 0`` for
+``j >= Nc``. The QP (eq. 29) is
+
+    minimise   1/2 du^T (2 (Z^T Q Z + P)) du + (2 Z^T Q (x_free - r))^T du
+    subject to u_min - U_{k-1} <= E du <= u_max - U_{k-1}      (eq. 27 row 2)
+               du_min          <=   du <= du_max              (eq. 27 row 3)
+               x_min - x_free  <= Z du <= x_max - x_free      (optional, row 1)
+
+with ``x_free = M_k x_k + N_k u_{k-1}`` the free response of eq. (24) (plus
+the affine Coulomb-friction drift when it is modelled). Reading eq. (31):
+its third block of ``h`` is ``u_max - U_{k-1}`` (DESIGN.md §4).
+
+OSQP is set up once; each step updates ``P`` values, ``q``, the bounds and,
+with state bounds, the ``Z`` block of ``A``, and warm-starts from the shifted
+previous solution. The solver status is checked every step; on failure the
+controller holds the previous input (``du = 0``), which satisfies every input
+bound, and reports it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import scipy.sparse as sparse
+
+from mwmr_control.model import MecanumParams, NominalDynamics
+from mwmr_control.validation import ConfigError, require_int_range, require_positive, require_range, require_vector
+
+STATE_SIZE = 6
+INPUT_SIZE = 4
+_OSQP_SOLVED = 1
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """MPC tuning (paper §6.1 values by default).
+
+    Attributes
+    ----------
+    sample_time_s : float
+        ``T`` [s] (paper: 0.1).
+    prediction_horizon : int
+        ``Np`` [samples] (paper: 5).
+    control_horizon : int
+        ``Nc`` [samples], ``1 <= Nc <= Np`` (paper: 2).
+    state_weights : tuple of 6 float
+        Diagonal of ``Q`` for (x [1/m^2], y [1/m^2], phi [1/rad^2],
+        x_dot, y_dot [s^2/m^2], phi_dot [s^2/rad^2]) (paper: 100,100,100,50,50,50).
+    input_rate_weights : tuple of 4 float
+        Diagonal of ``P`` per wheel [1/(N m)^2] (paper prints a 6-entry
+        identity; ``P`` acts on four wheel increments, so it is ``I_4``).
+    torque_min_n_m, torque_max_n_m : tuple of 4 float
+        Bounds on ``u`` [N m] (eq. 51: -6, 6).
+    torque_rate_min_n_m, torque_rate_max_n_m : tuple of 4 float
+        Bounds on ``du`` [N m per sample] (eq. 51: -0.5, 0.5).
+    state_min, state_max : tuple of 6 float or None
+        Optional bounds on predicted states (world frame). ``None``: no
+        state constraints, and the ``Z`` rows of ``W`` (eq. 30) drop out.
+    semi_implicit : bool
+        Discretise eq. (14) with semi-implicit Euler (default), which is
+        consistent with how eq. (45) applies the command, or with eq. (19)'s
+        forward Euler (``False``); see :meth:`NominalDynamics.discrete`.
+    osqp_eps_abs, osqp_eps_rel : float
+        OSQP tolerances.
+    osqp_max_iter : int
+        OSQP iteration cap.
+    osqp_time_limit_s : float
+        OSQP wall-time cap per solve [s]; 0 disables.
+    """
+
+    sample_time_s: float = 0.1
+    prediction_horizon: int = 5
+    control_horizon: int = 2
+    state_weights: tuple[float, ...] = (100.0, 100.0, 100.0, 50.0, 50.0, 50.0)
+    input_rate_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    torque_min_n_m: tuple[float, ...] = (-6.0, -6.0, -6.0, -6.0)
+    torque_max_n_m: tuple[float, ...] = (6.0, 6.0, 6.0, 6.0)
+    torque_rate_min_n_m: tuple[float, ...] = (-0.5, -0.5, -0.5, -0.5)
+    torque_rate_max_n_m: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5)
+    state_min: tuple[float, ...] | None = None
+    state_max: tuple[float, ...] | None = None
+    semi_implicit: bool = True
+    osqp_eps_abs: float = 1e-7
+    osqp_eps_rel: float = 1e-7
+    osqp_max_iter: int = 4000
+    osqp_time_limit_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        require_positive("sample_time_s", self.sample_time_s, upper=10.0)
+        require_int_range("prediction_horizon", self.prediction_horizon, 1, 200)
+        require_int_range("control_horizon", self.control_horizon, 1, self.prediction_horizon)
+        object.__setattr__(self, "state_weights", require_vector("state_weights", self.state_weights, 6, 0.0, 1e9))
+        object.__setattr__(
+            self, "input_rate_weights", require_vector("input_rate_weights", self.input_rate_weights, 4, 0.0, 1e9, True)
+        )
+        for lo_name, hi_name in (("torque_min_n_m", "torque_max_n_m"), ("torque_rate_min_n_m", "torque_rate_max_n_m")):
+            lo = require_vector(lo_name, getattr(self, lo_name), 4, -1e6, 1e6)
+            hi = require_vector(hi_name, getattr(self, hi_name), 4, -1e6, 1e6)
+            object.__setattr__(self, lo_name, lo)
+            object.__setattr__(self, hi_name, hi)
+            for i, (a, b) in enumerate(zip(lo, hi)):
+                if a > b:
+                    raise ConfigError(f"{lo_name}[{i}] = {a!r} is invalid: allowed at most {hi_name}[{i}] = {b!r}")
+        for i, (a, b) in enumerate(zip(self.torque_rate_min_n_m, self.torque_rate_max_n_m)):
+            if a > 0.0 or b < 0.0:
+                raise ConfigError(
+                    f"torque_rate bounds [{a!r}, {b!r}] for wheel {i} are invalid: allowed a range containing 0"
+                )
+        if (self.state_min is None) != (self.state_max is None):
+            raise ConfigError("state_min and state_max are invalid: allowed both set or both null")
+        if self.state_min is not None:
+            lo = require_vector("state_min", self.state_min, 6)
+            hi = require_vector("state_max", self.state_max, 6)
+            object.__setattr__(self, "state_min", lo)
+            object.__setattr__(self, "state_max", hi)
+        require_range("osqp_eps_abs", self.osqp_eps_abs, 0.0, 1.0, lower_open=True)
+        require_range("osqp_eps_rel", self.osqp_eps_rel, 0.0, 1.0)
+        require_int_range("osqp_max_iter", self.osqp_max_iter, 1, 1_000_000)
+        require_range("osqp_time_limit_s", self.osqp_time_limit_s, 0.0, 10.0)
+
+
+@dataclass
+class MpcResult:
+    """Outcome of one MPC step.
+
+    Attributes
+    ----------
+    torque : numpy.ndarray, shape (4,)
+        ``u_k`` [N m] to apply now.
+    torque_rate : numpy.ndarray, shape (4,)
+        ``du_k = u_k - u_{k-1}`` [N m].
+    status : str
+        OSQP's status text, or ``"fallback: <reason>"``.
+    solved : bool
+        True when OSQP returned a solution that was used.
+    solve_time_s : float
+        OSQP's own solve time (``info.solve_time``) [s].
+    step_time_s : float
+        Wall time of the whole MPC step including matrix construction [s].
+    iterations : int
+        OSQP iterations.
+    predicted_states : numpy.ndarray, shape (Np, 6)
+        Predicted ``x_{k+1..k+Np}`` under the applied plan.
+    """
+
+    torque: np.ndarray
+    torque_rate: np.ndarray
+    status: str
+    solved: bool
+    solve_time_s: float
+    step_time_s: float
+    iterations: int
+    predicted_states: np.ndarray = field(repr=False)
+
+
+def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
+    """Wrap an angle [rad] to ``[-pi, pi)``."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class _DensePattern:
+    """Fixed dense sparsity pattern for a CSC matrix, so OSQP values can be
+    updated in place (OSQP requires the pattern to stay the same)."""
+
+    def __init__(self, mask: np.ndarray) -> None:
+        self.mask_t = mask.T.copy()
+        rows, cols = np.nonzero(mask)
+        order = np.lexsort((rows, cols))
+        self.rows, self.cols = rows[order], cols[order]
+        self.shape = mask.shape
+
+    def csc(self, dense: np.ndarray) -> sparse.csc_matrix:
+        data = self.values(dense)
+        mat = sparse.csc_matrix((data, (self.rows, self.cols)), shape=self.shape)
+        # csc_matrix drops nothing here, but sums duplicates; keep explicit zeros
+        mat.sort_indices()
+        return mat
+
+    def values(self, dense: np.ndarray) -> np.ndarray:
+        return dense.T[self.mask_t]
+
+
+class ModelPredictiveController:
+    """Condensed ``du`` MPC with OSQP (eqs. 18-31).
+
+    Parameters
+    ----------
+    config : MpcConfig
+    params : MecanumParams
+        Nominal robot parameters used for prediction.
+    """
+
+    def __init__(self, config: MpcConfig, params: MecanumParams) -> None:
+        self.config = config
+        self.params = params
+        self.dynamics = NominalDynamics(params)
+        np_, nc = config.prediction_horizon, config.control_horizon
+        self._np, self._nc = np_, nc
+        self._n_var = INPUT_SIZE * nc
+        self._q_bar = np.tile(np.asarray(config.state_weights), np_)
+        self._p_bar = np.tile(np.asarray(config.input_rate_weights), nc)
+        # Lower-block-triangular ones matrix E of eq. (28): u_{k+j} = u_{k-1} + sum_{i<=j} du_i.
+        self._e_bar = np.kron(np.tril(np.ones((nc, nc))), np.eye(INPUT_SIZE))
+        # Which increments have acted by prediction step j (0-based): blocks 0..min(j, Nc-1).
+        self._acting = [np.kron(np.ones((1, min(j, nc - 1) + 1)), np.eye(INPUT_SIZE)) for j in range(np_)]
+        self._u_lo = np.tile(np.asarray(config.torque_min_n_m), nc)
+        self._u_hi = np.tile(np.asarray(config.torque_max_n_m), nc)
+        self._du_lo = np.tile(np.asarray(config.torque_rate_min_n_m), nc)
+        self._du_hi = np.tile(np.asarray(config.torque_rate_max_n_m), nc)
+        self._state_bounds = config.state_min is not None
+        self._p_pattern = _DensePattern(np.triu(np.ones((self._n_var, self._n_var), dtype=bool)))
+        n_con = 2 * self._n_var + (STATE_SIZE * np_ if self._state_bounds else 0)
+        self._a_pattern = _DensePattern(np.ones((n_con, self._n_var), dtype=bool))
+        self._a_dense = np.zeros((n_con, self._n_var))
+        self._a_dense[: self._n_var] = self._e_bar
+        self._a_dense[self._n_var : 2 * self._n_var] = np.eye(self._n_var)
+        self._solver: osqp.OSQP | None = None
+        self.previous_torque = np.zeros(INPUT_SIZE)
+        self._previous_plan: np.ndarray | None = None
+        self.failures = 0
+
+    # ------------------------------------------------------------------ setup
+    def reset(self, torque: np.ndarray | None = None) -> None:
+        """Forget the previous input and plan (``u_{k-1} = torque`` or 0)."""
+        self.previous_torque = np.zeros(INPUT_SIZE) if torque is None else np.asarray(torque, float).copy()
+        self._previous_plan = None
+
+    def _setup_solver(self, p_dense: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+        c = self.config
+        settings = dict(
+            verbose=False,
+            polish=False,  # OSQP prints polish notes even when not verbose; eps are tight instead
+            warm_starting=True,
+            eps_abs=c.osqp_eps_abs,
+            eps_rel=c.osqp_eps_rel,
+            max_iter=c.osqp_max_iter,
+            check_termination=5,
+        )
+        if c.osqp_time_limit_s > 0.0:
+            settings["time_limit"] = c.osqp_time_limit_s
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            self._p_pattern.csc(np.triu(p_dense)), q, self._a_pattern.csc(self._a_dense), lower, upper, **settings
+        )
+
+    # ------------------------------------------------------------ prediction
+    def prediction_matrices(
+        self, state: np.ndarray, reference: np.ndarray, wheel_speeds: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Free response and input-increment sensitivity of eq. (24).
+
+        ``G_j, H_j`` are evaluated at the measured heading for ``j = 0`` and at
+        the reference heading and yaw rate for ``j >= 1`` (the linearisation
+        points along the horizon).
+
+        Parameters
+        ----------
+        state : numpy.ndarray, shape (6,)
+            ``x_k`` (world frame).
+        reference : numpy.ndarray, shape (Np + 1, 6)
+            Reference states at ``t_k .. t_k + Np T``.
+        wheel_speeds : numpy.ndarray, shape (4,), optional
+            Current nominal wheel speeds [rad/s], for the Coulomb drift.
+
+        Returns
+        -------
+        x_free : numpy.ndarray, shape (6 Np,)
+            ``M_k x_k + N_k u_{k-1}`` (+ drift).
+        z : numpy.ndarray, shape (6 Np, 4 Nc)
+            ``Z_k``.
+        """
+        np_, t = self._np, self.config.sample_time_s
+        dyn = self.dynamics
+        x_free = np.empty(STATE_SIZE * np_)
+        z = np.zeros((STATE_SIZE * np_, self._n_var))
+        x = np.asarray(state, float)
+        sens = np.zeros((STATE_SIZE, self._n_var))
+        u_prev = self.previous_torque
+        coulomb = self.params.static_friction_n_m > 0.0 and wheel_speeds is not None
+        for j in range(np_):
+            if j == 0:
+                phi, phi_dot = x[2], x[5]
+            else:
+                phi, phi_dot = reference[j, 2], reference[j, 5]
+            g, h = dyn.discrete(phi, phi_dot, t, self.config.semi_implicit)
+            x = g @ x + h @ u_prev
+            if coulomb:
+                x = x + dyn.static_friction_drift(phi, wheel_speeds, t)
+            sens = g @ sens
+            sens[:, : self._acting[j].shape[1]] += h @ self._acting[j]
+            x_free[STATE_SIZE * j : STATE_SIZE * (j + 1)] = x
+            z[STATE_SIZE * j : STATE_SIZE * (j + 1)] = sens
+        return x_free, z
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, state: np.ndarray, reference: np.ndarray, wheel_speeds: np.ndarray | None = None
+    ) -> MpcResult:
+        """Solve the QP for ``x_k`` and a reference horizon; return ``u_k``.
+
+        Parameters
+        ----------
+        state : numpy.ndarray, shape (6,)
+            ``(x, y, phi, x_dot, y_dot, phi_dot)`` in the world frame.
+        reference : numpy.ndarray, shape (Np + 1, 6)
+            Reference states at ``t_k .. t_k + Np T``.
+        wheel_speeds : numpy.ndarray, shape (4,), optional
+            Nominal wheel speeds [rad/s] (only used by the Coulomb term).
+        """
+        started = time.perf_counter()
+        np_ = self._np
+        state = np.asarray(state, dtype=float)
+        reference = np.asarray(reference, dtype=float)
+        if state.shape != (STATE_SIZE,) or reference.shape != (np_ + 1, STATE_SIZE):
+            raise ValueError(
+                f"state must have shape (6,) and reference ({np_ + 1}, 6); got {state.shape} and {reference.shape}"
+            )
+        if not (np.all(np.isfinite(state)) and np.all(np.isfinite(reference))):
+            return self._fallback("fallback: non-finite state or reference", started, state)
+        # Heading of the reference unwrapped next to the measured heading, so
+        # that a +pi/-pi crossing is a small error, not 2 pi.
+        ref = reference[1:].copy()
+        ref[:, 2] = state[2] + wrap_angle(ref[:, 2] - state[2])
+        x_free, z = self.prediction_matrices(state, reference, wheel_speeds)
+        qz = z * self._q_bar[:, None]
+        p_dense = 2.0 * (z.T @ qz)
+        p_dense[np.diag_indices_from(p_dense)] += 2.0 * self._p_bar
+        q = 2.0 * qz.T @ (x_free - ref.reshape(-1))
+        u_stack = np.tile(self.previous_torque, self._nc)
+        lower = [self._u_lo - u_stack, self._du_lo]
+        upper = [self._u_hi - u_stack, self._du_hi]
+        if self._state_bounds:
+            lower.append(np.tile(self.config.state_min, np_) - x_free)
+            upper.append(np.tile(self.config.state_max, np_) - x_free)
+            self._a_dense[2 * self._n_var :] = z
+        lower_v, upper_v = np.concatenate(lower), np.concatenate(upper)
+        if self._solver is None:
+            self._setup_solver(p_dense, q, lower_v, upper_v)
+        else:
+            update = dict(Px=self._p_pattern.values(np.triu(p_dense)), q=q, l=lower_v, u=upper_v)
+            if self._state_bounds:
+                update["Ax"] = self._a_pattern.values(self._a_dense)
+            self._solver.update(**update)
+            if self._previous_plan is not None:
+                shifted = np.concatenate([self._previous_plan[INPUT_SIZE:], np.zeros(INPUT_SIZE)])
+                self._solver.warm_start(x=shifted)
+        result = self._solver.solve()
+        info = result.info
+        if info.status_val != _OSQP_SOLVED or result.x is None or not np.all(np.isfinite(result.x)):
+            self.failures += 1
+            return self._fallback(f"fallback: osqp {info.status}", started, state, info)
+        plan = np.asarray(result.x, dtype=float)
+        # OSQP satisfies bounds to eps; clip so the applied input never leaves them.
+        du = np.clip(plan[:INPUT_SIZE], self._du_lo[:INPUT_SIZE], self._du_hi[:INPUT_SIZE])
+        torque = np.clip(self.previous_torque + du, self._u_lo[:INPUT_SIZE], self._u_hi[:INPUT_SIZE])
+        du = torque - self.previous_torque
+        self._previous_plan = plan
+        self.previous_torque = torque
+        predicted = (x_free + z @ plan).reshape(np_, STATE_SIZE)
+        return MpcResult(
+            torque=torque,
+            torque_rate=du,
+            status=str(info.status),
+            solved=True,
+            solve_time_s=float(info.solve_time),
+            step_time_s=time.perf_counter() - started,
+            iterations=int(info.iter),
+            predicted_states=predicted,
+        )
+
+    def _fallback(self, reason: str, started: float, state: np.ndarray, info: object | None = None) -> MpcResult:
+        """Hold the previous input (``du = 0``): inside every input bound."""
+        torque = np.clip(self.previous_torque, self._u_lo[:INPUT_SIZE], self._u_hi[:INPUT_SIZE])
+        du = torque - self.previous_torque
+        self.previous_torque = torque
+        self._previous_plan = None
+        return MpcResult(
+            torque=torque,
+            torque_rate=du,
+            status=reason,
+            solved=False,
+            solve_time_s=float(getattr(info, "solve_time", 0.0)) if info is not None else 0.0,
+            step_time_s=time.perf_counter() - started,
+            iterations=int(getattr(info, "iter", 0)) if info is not None else 0,
+            predicted_states=np.full((self._np, STATE_SIZE), np.nan),
+        )
+
+
+def world_state(pose: np.ndarray, velocity_world: np.ndarray) -> np.ndarray:
+    """Stack a pose (3,) and a world velocity (3,) into the MPC state (6,)."""
+    return np.concatenate([np.asarray(pose, float), np.asarray(velocity_world, float)])
+

@@ -1,0 +1,475 @@
+"""Lumped-disturbance observers behind one interface (paper §4 and §6.2).
+
+Every observer estimates ``f`` of eq. (16)/(32): ``z_dot = B_bar(phi) v + D(phi) f``
+with ``z = (x, y, phi)`` the measured pose [m, m, rad], ``v`` the four
+applied wheel speeds [rad/s] and ``f = (f_x, f_y, f_w)`` in the body frame
+[m/s, m/s, rad/s]. :meth:`DisturbanceObserver.update` returns ``f_hat`` in
+the body frame.
+
+Discrete time (sample ``T``): at step ``k`` the observer is given the pose
+``z_k`` and the wheel speeds ``v_{k-1}`` that were applied over
+``[t_{k-1}, t_k]``. It propagates its pose estimate with the correction term
+computed at ``k-1`` (forward Euler, the kinematic term at the mid heading
+``(phi_{k-1} + phi_k) / 2``), forms ``s_k = z_k - z_hat_k``, adapts its gains,
+and computes the new correction ``L(s_k)``; then ``f_hat_k = D(phi_k)^T L(s_k)``
+(eq. 41). All observers share this propagation so they differ only in their
+correction laws.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+import numpy as np
+
+from mwmr_control.model import MecanumParams, rotation, wheel_to_body_jacobian
+from mwmr_control.validation import (
+    ConfigError,
+    require_choice,
+    require_int_range,
+    require_positive,
+    require_range,
+    require_vector,
+)
+
+_ABS_CAP = 1e3  # cap |s| inside powers so |s|^p cannot overflow [m or rad]
+
+
+def wrap_angle(angle: float) -> float:
+    """Wrap an angle [rad] to ``[-pi, pi)``."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def saturation(s: np.ndarray, boundary_layer: float) -> np.ndarray:
+    """``sat(s)`` of eq. (35): ``clip(s / chi, -1, 1)`` elementwise."""
+    return np.clip(s / boundary_layer, -1.0, 1.0)
+
+
+def signed_power(x: np.ndarray, exponent: float | np.ndarray) -> np.ndarray:
+    """Sign-keeping power ``|x|^p sgn(x)`` (needed by ATSMDO with m/n = 2)."""
+    return np.sign(x) * np.power(np.minimum(np.abs(x), _ABS_CAP), exponent)
+
+
+# --------------------------------------------------------------------- configs
+@dataclass(frozen=True)
+class AvpsmoConfig:
+    """AVPSMO (eqs. 35-41). Paper §6.2 values by default.
+
+    Attributes
+    ----------
+    xi, varsigma, kappa, sigma : tuple of 3 float
+        Adaptation rates of ``K1..K4`` (eq. 37), per axis (x, y, phi). The
+        paper's list ``eps1 = eps2 = eps3 = 0.2`` is ``xi`` (DESIGN.md §4).
+        Case 2: 0.2, 0.2, 0.2, 0.1; case 1: 0.2, 0.1, 0.2, 0.1.
+    eta1, eta2, eta3 : float
+        Variable-power constants of eq. (36): ``eta1 > 1``, ``0 < eta2 < 1``,
+        ``eta3 > 1``. Case 2: 1.5, 0.1, 1.5; case 1: 1.3, 0.3, 1.6.
+    delta : float
+        Exponent in ``tanh(|s|^delta)``; the paper's "constant going to
+        infinity". 50 makes ``lambda1`` switch at ``|s| = 1`` within 5 %.
+    boundary_layer : float
+        ``chi`` > 0 [m or rad] (paper case 1: 1).
+    k1_initial, k2_initial, k3_initial, k4_initial : tuple of 3 float
+        ``K_i(0)``; not given by the paper. Our choice: the DPSMO gains of
+        §6.2 (3, 1, 3, 1), the observer AVPSMO extends, so the two start alike.
+    """
+
+    xi: tuple[float, ...] = (0.2, 0.2, 0.2)
+    varsigma: tuple[float, ...] = (0.2, 0.2, 0.2)
+    kappa: tuple[float, ...] = (0.2, 0.2, 0.2)
+    sigma: tuple[float, ...] = (0.1, 0.1, 0.1)
+    eta1: float = 1.5
+    eta2: float = 0.1
+    eta3: float = 1.5
+    delta: float = 50.0
+    boundary_layer: float = 1.0
+    k1_initial: tuple[float, ...] = (3.0, 3.0, 3.0)
+    k2_initial: tuple[float, ...] = (1.0, 1.0, 1.0)
+    k3_initial: tuple[float, ...] = (3.0, 3.0, 3.0)
+    k4_initial: tuple[float, ...] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for name in ("xi", "varsigma", "kappa", "sigma"):
+            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
+        for name in ("k1_initial", "k2_initial", "k3_initial", "k4_initial"):
+            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3, lower_open=True))
+        require_range("eta1", self.eta1, 1.0, 10.0, lower_open=True)
+        require_range("eta2", self.eta2, 0.0, 1.0, lower_open=True, upper_open=True)
+        require_range("eta3", self.eta3, 1.0, 10.0, lower_open=True)
+        require_range("delta", self.delta, 1.0, 1000.0)
+        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+
+
+@dataclass(frozen=True)
+class DpsmoConfig:
+    """DPSMO of ref. [39] (§6.2: K1 = 3, K2 = 1, K3 = 3, K4 = 1, eps1 = 1.5, eps2 = 0.5).
+
+    The paper's text asks ``0 < eps1 < 1 < eps2`` but lists the reverse; we
+    use the listed values (the law is the same family either way).
+    """
+
+    k1: tuple[float, ...] = (3.0, 3.0, 3.0)
+    k2: tuple[float, ...] = (1.0, 1.0, 1.0)
+    k3: tuple[float, ...] = (3.0, 3.0, 3.0)
+    k4: tuple[float, ...] = (1.0, 1.0, 1.0)
+    epsilon1: float = 1.5
+    epsilon2: float = 0.5
+    boundary_layer: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "k3", "k4"):
+            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
+        require_range("epsilon1", self.epsilon1, 0.0, 10.0, lower_open=True)
+        require_range("epsilon2", self.epsilon2, 0.0, 10.0, lower_open=True)
+        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+
+
+@dataclass(frozen=True)
+class SmdoConfig:
+    """SMDO of ref. [42] (§6.2: K1 = 3, K2 = 1; chi as eq. 36)."""
+
+    k1: tuple[float, ...] = (3.0, 3.0, 3.0)
+    k2: tuple[float, ...] = (1.0, 1.0, 1.0)
+    boundary_layer: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2"):
+            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
+        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+
+
+@dataclass(frozen=True)
+class AtsmdoConfig:
+    """ATSMDO of ref. [44] (§6.2: K1 = 1, K2 = 0.1, K3 = 3, K4 = 0.05, m = 2, n = 1, rho = 0.07).
+
+    The paper asks ``2 n > m > n > 0`` yet uses m = 2, n = 1; we accept
+    ``n < m <= 2 n``. With m = 2, n = 1 the
+    power ``m/n`` is applied sign-keeping, ``|e_dot|^(m/n) sgn(e_dot)``.
+    ``K4 sgn(s)`` uses ``sat(s / chi)`` with ``boundary_layer`` (chi), as
+    every other observer here does, since a discrete ``sgn`` chatters at
+    ``K4`` amplitude.
+    """
+
+    k1: tuple[float, ...] = (1.0, 1.0, 1.0)
+    k2: tuple[float, ...] = (0.1, 0.1, 0.1)
+    k3: tuple[float, ...] = (3.0, 3.0, 3.0)
+    k4: tuple[float, ...] = (0.05, 0.05, 0.05)
+    m: int = 2
+    n: int = 1
+    rho: float = 0.07
+    boundary_layer: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "k3", "k4"):
+            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
+        require_int_range("n", self.n, 1, 100)
+        # The paper asks 2n > m > n but uses m = 2, n = 1; we allow n < m <= 2n.
+        require_int_range("m", self.m, self.n + 1, 2 * self.n)
+        require_range("rho", self.rho, 0.0, 100.0)
+        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+
+
+@dataclass(frozen=True)
+class NesoConfig:
+    """NESO of ref. [45] (§6.2: g(e) = e, epsilon = 0.1).
+
+    ``g`` may be ``linear`` (``g(e) = e``) or ``fal`` (``|e|^alpha sgn(e)``
+    with a linear zone of width ``fal_delta``), both odd and continuous.
+    """
+
+    epsilon: float = 0.1
+    g_function: str = "linear"
+    fal_alpha: float = 0.5
+    fal_delta: float = 0.01
+
+    def __post_init__(self) -> None:
+        require_range("epsilon", self.epsilon, 0.0, 1.0, lower_open=True, upper_open=True)
+        require_choice("g_function", self.g_function, ("linear", "fal"))
+        require_range("fal_alpha", self.fal_alpha, 0.0, 1.0, lower_open=True)
+        require_positive("fal_delta", self.fal_delta, upper=1e3)
+
+
+@dataclass(frozen=True)
+class NoObserverConfig:
+    """Plain MPC: the estimate is always zero."""
+
+
+# ------------------------------------------------------------------- observers
+class DisturbanceObserver(ABC):
+    """Common propagation of every observer (see the module docstring).
+
+    Parameters
+    ----------
+    params : MecanumParams
+        Nominal robot parameters (for ``B_bar``).
+    """
+
+    name = "base"
+
+    def __init__(self, params: MecanumParams) -> None:
+        self.params = params
+        self._jr = wheel_to_body_jacobian(params)
+        self._z_hat: np.ndarray | None = None
+        self._correction = np.zeros(3)  # L(s) in world axes [m/s, m/s, rad/s]
+        self._phi_prev = 0.0
+        self.estimate_body = np.zeros(3)
+        self.sliding_variable = np.zeros(3)
+
+    @property
+    def initialised(self) -> bool:
+        """True once a first pose has been seen."""
+        return self._z_hat is not None
+
+    def reset(self, pose: np.ndarray | None = None) -> None:
+        """Start again; with a pose, take it as ``z_hat(0)`` (``s(0) = 0``)."""
+        self._z_hat = None if pose is None else np.asarray(pose, float).copy()
+        self._correction = np.zeros(3)
+        self._phi_prev = 0.0 if pose is None else float(pose[2])
+        self.estimate_body = np.zeros(3)
+        self.sliding_variable = np.zeros(3)
+        self._reset_law()
+
+    def update(self, pose: np.ndarray, wheel_speeds: np.ndarray, sample_time_s: float) -> np.ndarray:
+        """Advance one sample and return ``f_hat`` in the body frame (3,).
+
+        Parameters
+        ----------
+        pose : numpy.ndarray, shape (3,)
+            ``z_k = (x [m], y [m], phi [rad])``.
+        wheel_speeds : numpy.ndarray, shape (4,)
+            ``v_{k-1}`` [rad/s], applied over the last sample.
+        sample_time_s : float
+            ``T`` [s] since the previous call.
+        """
+        pose = np.asarray(pose, dtype=float)
+        if self._z_hat is None:
+            self.reset(pose)
+            return self.estimate_body.copy()
+        phi_mid = self._phi_prev + 0.5 * wrap_angle(pose[2] - self._phi_prev)
+        kinematic = rotation(phi_mid) @ (self._jr @ np.asarray(wheel_speeds, dtype=float))
+        self._z_hat = self._z_hat + sample_time_s * (kinematic + self._correction)
+        s = pose - self._z_hat
+        s[2] = wrap_angle(s[2])
+        # Keep z_hat's heading next to the measurement (no 2 pi offsets).
+        self._z_hat[2] = pose[2] - s[2]
+        self.sliding_variable = s
+        self._correction = self._law(s, sample_time_s)
+        self._phi_prev = float(pose[2])
+        self.estimate_body = rotation(pose[2]).T @ self._correction
+        return self.estimate_body.copy()
+
+    def _reset_law(self) -> None:
+        """Reset adaptive gains and internal states of the correction law."""
+
+    @abstractmethod
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        """Correction ``L(s)`` (3,) in world axes, after adapting gains."""
+
+    def gains(self) -> dict[str, list[float]]:
+        """Current (possibly adapted) gains, for diagnostics."""
+        return {}
+
+
+class NoObserver(DisturbanceObserver):
+    """Plain MPC: ``f_hat = 0`` always."""
+
+    name = "none"
+
+    def __init__(self, params: MecanumParams, config: NoObserverConfig | None = None) -> None:
+        super().__init__(params)
+        self.config = config or NoObserverConfig()
+
+    def update(self, pose: np.ndarray, wheel_speeds: np.ndarray, sample_time_s: float) -> np.ndarray:
+        return np.zeros(3)
+
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:  # pragma: no cover - unused
+        return np.zeros(3)
+
+
+class AvpsmoObserver(DisturbanceObserver):
+    """Adaptive variable-power sliding-mode observer, eqs. (35)-(41)."""
+
+    name = "avpsmo"
+
+    def __init__(self, params: MecanumParams, config: AvpsmoConfig | None = None) -> None:
+        self.config = config or AvpsmoConfig()
+        super().__init__(params)
+        self._reset_law()
+
+    def _reset_law(self) -> None:
+        c = self.config
+        self.k1 = np.array(c.k1_initial, dtype=float)
+        self.k2 = np.array(c.k2_initial, dtype=float)
+        self.k3 = np.array(c.k3_initial, dtype=float)
+        self.k4 = np.array(c.k4_initial, dtype=float)
+
+    def powers(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``lambda1, lambda2`` of eq. (36), per axis, shape (3,) each."""
+        c = self.config
+        a = np.minimum(np.abs(s), _ABS_CAP)
+        with np.errstate(over="ignore"):
+            switch = np.tanh(np.power(a, c.delta))
+        lambda1 = c.eta1 * switch * a + c.eta2
+        lambda2 = 0.5 * (c.eta3 + 1.0) + 0.5 * (c.eta3 - 1.0) * np.sign(a - 1.0)
+        return lambda1, lambda2
+
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        c = self.config
+        a = np.minimum(np.abs(s), _ABS_CAP)
+        sat = saturation(s, c.boundary_layer)
+        lambda1, lambda2 = self.powers(s)
+        pow1, pow2 = np.power(a, lambda1), np.power(a, lambda2)
+        # Adaptive laws (37), forward Euler over one sample.
+        self.k1 = self.k1 + sample_time_s * np.asarray(c.xi) * s * s
+        self.k2 = self.k2 + sample_time_s * np.asarray(c.varsigma) * s * sat
+        self.k3 = self.k3 + sample_time_s * np.asarray(c.kappa) * pow1 * a
+        self.k4 = self.k4 + sample_time_s * np.asarray(c.sigma) * pow2 * a
+        return self.k1 * s + (self.k2 + self.k3 * pow1 + self.k4 * pow2) * sat
+
+    def gains(self) -> dict[str, list[float]]:
+        return {"k1": self.k1.tolist(), "k2": self.k2.tolist(), "k3": self.k3.tolist(), "k4": self.k4.tolist()}
+
+
+class DpsmoObserver(DisturbanceObserver):
+    """Double-power sliding-mode observer of ref. [39]."""
+
+    name = "dpsmo"
+
+    def __init__(self, params: MecanumParams, config: DpsmoConfig | None = None) -> None:
+        self.config = config or DpsmoConfig()
+        super().__init__(params)
+
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        c = self.config
+        a = np.minimum(np.abs(s), _ABS_CAP)
+        sat = saturation(s, c.boundary_layer)
+        k1, k2, k3, k4 = (np.asarray(v) for v in (c.k1, c.k2, c.k3, c.k4))
+        return k1 * s + (k2 + k3 * np.power(a, c.epsilon1) + k4 * np.power(a, c.epsilon2)) * sat
+
+
+class SmdoObserver(DisturbanceObserver):
+    """Sliding-mode disturbance observer of ref. [42]: ``L = K1 s + K2 sat(s)``."""
+
+    name = "smdo"
+
+    def __init__(self, params: MecanumParams, config: SmdoConfig | None = None) -> None:
+        self.config = config or SmdoConfig()
+        super().__init__(params)
+
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        c = self.config
+        return np.asarray(c.k1) * s + np.asarray(c.k2) * saturation(s, c.boundary_layer)
+
+
+class AtsmdoObserver(DisturbanceObserver):
+    """Adaptive terminal sliding-mode disturbance observer of ref. [44].
+
+    Surface ``sigma = e + K1 e_dot + K2 |e_dot|^(m/n) sgn(e_dot)``, gain
+    ``c = K1 + (m/n) K2 |e_dot|^((m-n)/n)``, estimate
+    ``f_hat = c^-1 (e_dot + K3 sigma + K4 sat(sigma)) + alpha_hat`` with
+    ``alpha_hat_dot = rho c sigma``.
+
+    Discrete reading: ``e_dot`` appears on both sides, since the error obeys
+    ``e_dot = D f - f_hat``. Evaluating it as a backward difference on the
+    right-hand side closes a loop with a pole near -4.2 for the paper's gains
+    at T = 0.1 s: the literal form diverges. We solve the algebraic loop
+    instead, substituting ``e_dot = d - f_hat`` in the linear terms (the
+    power and saturation terms use the measured ``e_dot``), where
+    ``d = e_dot_meas + f_hat_prev`` is the disturbance averaged over the last
+    sample, which the backward difference measures::
+
+        f_hat = [(1 + K3 K1) d + K3 e + K3 K2 P + K4 sat(sigma) + c alpha_hat]
+                / (c + 1 + K3 K1),      P = |e_dot|^(m/n) sgn(e_dot).
+    """
+
+    name = "atsmdo"
+
+    def __init__(self, params: MecanumParams, config: AtsmdoConfig | None = None) -> None:
+        self.config = config or AtsmdoConfig()
+        super().__init__(params)
+        self._reset_law()
+
+    def _reset_law(self) -> None:
+        self._e_prev = np.zeros(3)
+        self.alpha_hat = np.zeros(3)
+
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        c = self.config
+        k1, k2, k3, k4 = (np.asarray(v) for v in (c.k1, c.k2, c.k3, c.k4))
+        ratio = c.m / c.n
+        e = s
+        e_dot = (e - self._e_prev) / sample_time_s
+        self._e_prev = e.copy()
+        measured = e_dot + self._correction  # D f averaged over the last sample
+        power = signed_power(e_dot, ratio)
+        surface = e + k1 * e_dot + k2 * power
+        slope = k1 + ratio * k2 * np.power(np.minimum(np.abs(e_dot), _ABS_CAP), (c.m - c.n) / c.n)
+        self.alpha_hat = self.alpha_hat + sample_time_s * c.rho * slope * surface
+        numerator = (1.0 + k3 * k1) * measured + k3 * e + k3 * k2 * power
+        numerator = numerator + k4 * saturation(surface, c.boundary_layer) + slope * self.alpha_hat
+        return numerator / (slope + 1.0 + k3 * k1)
+
+
+class NesoObserver(DisturbanceObserver):
+    """New extended-state observer of ref. [45]: ``L = g(e) / epsilon``."""
+
+    name = "neso"
+
+    def __init__(self, params: MecanumParams, config: NesoConfig | None = None) -> None:
+        self.config = config or NesoConfig()
+        super().__init__(params)
+
+    def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        c = self.config
+        if c.g_function == "linear":
+            g = s
+        else:
+            a = np.abs(s)
+            g = np.where(a > c.fal_delta, signed_power(s, c.fal_alpha), s / c.fal_delta ** (1.0 - c.fal_alpha))
+        return g / c.epsilon
+
+
+OBSERVERS: dict[str, tuple[type[DisturbanceObserver], type]] = {
+    "none": (NoObserver, NoObserverConfig),
+    "avpsmo": (AvpsmoObserver, AvpsmoConfig),
+    "dpsmo": (DpsmoObserver, DpsmoConfig),
+    "smdo": (SmdoObserver, SmdoConfig),
+    "atsmdo": (AtsmdoObserver, AtsmdoConfig),
+    "neso": (NesoObserver, NesoConfig),
+}
+
+#: Controller names used by the experiment tool: plain MPC is ``mpc``.
+CONTROLLER_TO_OBSERVER = {"mpc": "none", "avpsmo": "avpsmo", "dpsmo": "dpsmo", "smdo": "smdo",
+                          "atsmdo": "atsmdo", "neso": "neso"}
+
+
+def observer_config(name: str, values: Mapping[str, Any] | None = None) -> Any:
+    """Build the config dataclass of observer ``name`` from a mapping.
+
+    Unknown keys are an error naming the key and the allowed ones.
+    """
+    require_choice("observer", name, OBSERVERS)
+    config_type = OBSERVERS[name][1]
+    values = dict(values or {})
+    allowed = {f.name for f in fields(config_type)}
+    for key in values:
+        if key not in allowed:
+            raise ConfigError(
+                f"{name}.{key} = {values[key]!r} is invalid: unknown parameter; allowed "
+                + (", ".join(sorted(allowed)) or "none")
+            )
+    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    return config_type(**converted)
+
+
+def make_observer(name: str, params: MecanumParams, config: Any = None) -> DisturbanceObserver:
+    """Create observer ``name`` (``none``, ``avpsmo``, ``dpsmo``, ``smdo``, ``atsmdo``, ``neso``)."""
+    require_choice("observer", name, OBSERVERS)
+    observer_type, config_type = OBSERVERS[name]
+    if config is None or isinstance(config, Mapping):
+        config = observer_config(name, config)
+    if not isinstance(config, config_type):
+        raise ConfigError(f"observer config for {name} must be {config_type.__name__}, got {type(config).__name__}")
+    return observer_type(params, config)

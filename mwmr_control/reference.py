@@ -1,0 +1,202 @@
+"""Reference trajectories: the paper's virtual robot, body-velocity segments, CSV poses.
+
+Each trajectory gives the reference state ``(x, y, phi, x_dot, y_dot, phi_dot)``
+[m, m, rad, m/s, m/s, rad/s] at any time [s] in the ``odom`` frame, and the
+``Np + 1``-state horizon the MPC consumes.
+"""
+
+from __future__ import annotations
+
+import csv
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mwmr_control.model import MecanumParams, body_to_world, wheel_to_body_jacobian
+from mwmr_control.validation import ConfigError, require_positive, require_vector
+
+
+class ReferenceTrajectory(ABC):
+    """A reference state as a function of time."""
+
+    @property
+    @abstractmethod
+    def duration_s(self) -> float:
+        """Time after which the reference stands still [s]."""
+
+    @abstractmethod
+    def state(self, time_s: float) -> np.ndarray:
+        """Reference state (6,) at ``time_s``."""
+
+    def horizon(self, time_s: float, steps: int, sample_time_s: float) -> np.ndarray:
+        """States at ``time_s + j T`` for ``j = 0 .. steps``, shape (steps + 1, 6)."""
+        return np.stack([self.state(time_s + j * sample_time_s) for j in range(steps + 1)])
+
+
+@dataclass(frozen=True)
+class TwistSegment:
+    """Constant body twist ``(v_x [m/s], v_y [m/s], omega [rad/s])`` until ``end_s``."""
+
+    end_s: float
+    twist_body: tuple[float, float, float]
+
+
+def _integrate_constant_twist(pose: np.ndarray, twist: np.ndarray, tau: float) -> np.ndarray:
+    """Exact pose after holding a body twist for ``tau`` seconds.
+
+    With ``phi(s) = phi0 + omega s``, the world displacement is
+    ``int_0^tau D(phi(s)) ds @ v``, which has the closed form below
+    (``sinc`` keeps it exact and smooth as ``omega -> 0``).
+    """
+    vx, vy, omega = twist
+    half = 0.5 * omega * tau
+    mid = pose[2] + half
+    factor = tau * np.sinc(half / np.pi)  # numpy sinc(x) = sin(pi x) / (pi x)
+    ic, is_ = factor * np.cos(mid), factor * np.sin(mid)
+    return np.array([pose[0] + vx * ic - vy * is_, pose[1] + vx * is_ + vy * ic, pose[2] + omega * tau])
+
+
+class PiecewiseTwistReference(ReferenceTrajectory):
+    """Virtual robot with piecewise-constant body twists, integrated exactly.
+
+    Segment ``i`` holds on ``(end_{i-1}, end_i]`` (the paper's
+    ``40 < T_c <= 80`` convention); after the last segment it stands still.
+
+    Parameters
+    ----------
+    start_pose : sequence of 3 float
+        ``(x, y, phi)`` at ``t = 0`` [m, m, rad].
+    segments : sequence of TwistSegment
+        Increasing ``end_s``.
+    """
+
+    def __init__(self, start_pose: Sequence[float], segments: Sequence[TwistSegment]) -> None:
+        self.start_pose = np.array(require_vector("reference.start_pose", start_pose, 3), dtype=float)
+        if not segments:
+            raise ConfigError("reference.segments = [] is invalid: allowed at least one segment")
+        ends = [float(s.end_s) for s in segments]
+        if ends[0] <= 0.0 or any(b <= a for a, b in zip(ends, ends[1:])):
+            raise ConfigError(f"reference.segments end times {ends} are invalid: allowed positive, increasing")
+        self.segments = list(segments)
+        self._starts = [0.0] + ends[:-1]
+        self._start_poses = [self.start_pose]
+        for seg, start in zip(self.segments[:-1], self._starts):
+            self._start_poses.append(_integrate_constant_twist(self._start_poses[-1], np.array(seg.twist_body),
+                                                               seg.end_s - start))
+        last = self.segments[-1]
+        self._end_pose = _integrate_constant_twist(self._start_poses[-1], np.array(last.twist_body),
+                                                   last.end_s - self._starts[-1])
+
+    @property
+    def duration_s(self) -> float:
+        return self.segments[-1].end_s
+
+    def _segment_index(self, time_s: float) -> int:
+        for i, seg in enumerate(self.segments):
+            if time_s <= seg.end_s:
+                return i
+        return len(self.segments)
+
+    def state(self, time_s: float) -> np.ndarray:
+        time_s = max(0.0, float(time_s))
+        i = self._segment_index(time_s)
+        if i == len(self.segments):
+            return np.concatenate([self._end_pose, np.zeros(3)])
+        twist = np.array(self.segments[i].twist_body)
+        pose = _integrate_constant_twist(self._start_poses[i], twist, time_s - self._starts[i])
+        return np.concatenate([pose, body_to_world(pose[2], twist)])
+
+
+def wheel_speed_segments(params: MecanumParams, segments: Sequence[tuple[float, Sequence[float]]]) -> list[TwistSegment]:
+    """Convert ``(end_s, wheel speeds [rad/s] (4,))`` segments to body twists via ``J_r``."""
+    jr = wheel_to_body_jacobian(params)
+    out = []
+    for i, (end_s, wheels) in enumerate(segments):
+        w = np.array(require_vector(f"reference.segments[{i}].wheel_speeds_rad_s", wheels, 4), dtype=float)
+        out.append(TwistSegment(float(end_s), tuple(float(v) for v in jr @ w)))
+    return out
+
+
+class CsvPoseReference(ReferenceTrajectory):
+    """Timed poses from a planner: CSV with header ``t,x,y,phi`` [s, m, m, rad].
+
+    Poses are interpolated linearly (heading unwrapped first); the velocity
+    is the slope of the current interval. Before the first row the robot
+    holds the first pose; after the last, the last pose.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        try:
+            with self.path.open(newline="") as handle:
+                rows = list(csv.DictReader(handle))
+        except OSError as exc:
+            raise ConfigError(f"reference.csv_path = {str(path)!r} is invalid: cannot read ({exc.strerror})") from exc
+        try:
+            data = np.array([[float(r["t"]), float(r["x"]), float(r["y"]), float(r["phi"])] for r in rows])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"reference.csv_path = {str(path)!r} is invalid: allowed a CSV with numeric columns t,x,y,phi"
+            ) from exc
+        if len(data) < 2 or not np.all(np.isfinite(data)) or np.any(np.diff(data[:, 0]) <= 0):
+            raise ConfigError(
+                f"reference.csv_path = {str(path)!r} is invalid: allowed at least 2 finite rows, strictly increasing t"
+            )
+        data[:, 3] = np.unwrap(data[:, 3])
+        self._t, self._poses = data[:, 0], data[:, 1:]
+        self._slopes = np.diff(self._poses, axis=0) / np.diff(self._t)[:, None]
+
+    @property
+    def duration_s(self) -> float:
+        return float(self._t[-1])
+
+    def state(self, time_s: float) -> np.ndarray:
+        t = float(time_s)
+        if t <= self._t[0]:
+            return np.concatenate([self._poses[0], np.zeros(3)])
+        if t >= self._t[-1]:
+            return np.concatenate([self._poses[-1], np.zeros(3)])
+        i = int(np.searchsorted(self._t, t, side="right")) - 1
+        pose = self._poses[i] + (t - self._t[i]) * self._slopes[i]
+        return np.concatenate([pose, self._slopes[i]])
+
+
+def reference_from_config(spec: Mapping[str, Any], params: MecanumParams, base_dir: Path | None = None) -> ReferenceTrajectory:
+    """Build a reference from a scenario's ``reference:`` mapping.
+
+    Types: ``wheel_speed_segments`` (segments with ``until_s`` and
+    ``wheel_speeds_rad_s``), ``body_velocity_segments`` (``until_s`` and
+    ``twist_body`` = (v_x [m/s], v_y [m/s], omega [rad/s])), ``csv``
+    (``csv_path``, relative to the scenario file).
+    """
+    kind = spec.get("type")
+    if kind == "csv":
+        path = Path(str(spec.get("csv_path", "")))
+        if base_dir is not None and not path.is_absolute():
+            path = base_dir / path
+        return CsvPoseReference(path)
+    segments = spec.get("segments") or []
+    if kind == "wheel_speed_segments":
+        pairs = []
+        for i, seg in enumerate(segments):
+            if "until_s" not in seg or "wheel_speeds_rad_s" not in seg:
+                raise ConfigError(f"reference.segments[{i}] = {seg!r} is invalid: allowed until_s and wheel_speeds_rad_s")
+            require_positive(f"reference.segments[{i}].until_s", seg["until_s"], upper=1e6)
+            pairs.append((seg["until_s"], seg["wheel_speeds_rad_s"]))
+        twists = wheel_speed_segments(params, pairs)
+    elif kind == "body_velocity_segments":
+        twists = []
+        for i, seg in enumerate(segments):
+            if "until_s" not in seg or "twist_body" not in seg:
+                raise ConfigError(f"reference.segments[{i}] = {seg!r} is invalid: allowed until_s and twist_body")
+            require_positive(f"reference.segments[{i}].until_s", seg["until_s"], upper=1e6)
+            twists.append(TwistSegment(float(seg["until_s"]),
+                                       require_vector(f"reference.segments[{i}].twist_body", seg["twist_body"], 3)))
+    else:
+        raise ConfigError(
+            f"reference.type = {kind!r} is invalid: allowed wheel_speed_segments, body_velocity_segments, csv"
+        )
+    return PiecewiseTwistReference(spec.get("start_pose", (0.0, 0.0, 0.0)), twists)

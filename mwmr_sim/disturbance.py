@@ -1,0 +1,104 @@
+"""Lumped body-frame disturbances ``f(t)`` as sums of sinusoids (paper §6).
+
+A spec per axis (``x``, ``y``, ``w``) is a constant ``offset`` plus terms
+``amplitude * sin|cos(frequency_rad_s * t + phase_rad)``, all multiplied by
+``scale``. Case 1: ``f_x = 0.08 sin(0.2 t) + 0.04 cos(0.1 t)`` etc.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from mwmr_control.validation import ConfigError, require_choice, require_finite, require_range
+
+AXES = ("x", "y", "w")
+
+
+@dataclass(frozen=True)
+class SinusoidTerm:
+    """``amplitude * function(frequency_rad_s * t + phase_rad)``."""
+
+    amplitude: float
+    frequency_rad_s: float
+    function: str = "sin"
+    phase_rad: float = 0.0
+
+
+class SinusoidalDisturbance:
+    """Body-frame disturbance ``f(t) = scale * (offset + sum terms)`` (3,) [m/s, m/s, rad/s].
+
+    Parameters
+    ----------
+    offsets : sequence of 3 float
+    terms : sequence of 3 sequences of SinusoidTerm
+        Per axis x, y, w.
+    scale : float
+    """
+
+    def __init__(self, offsets: Sequence[float], terms: Sequence[Sequence[SinusoidTerm]], scale: float = 1.0) -> None:
+        self.offsets = np.asarray(offsets, dtype=float)
+        self.terms = [list(t) for t in terms]
+        self.scale = float(scale)
+        self._amp = [np.array([t.amplitude for t in axis]) for axis in self.terms]
+        self._freq = [np.array([t.frequency_rad_s for t in axis]) for axis in self.terms]
+        self._phase = [np.array([t.phase_rad for t in axis]) for axis in self.terms]
+        self._is_sin = [np.array([t.function == "sin" for t in axis]) for axis in self.terms]
+
+    def __call__(self, time_s: float) -> np.ndarray:
+        out = self.offsets.copy()
+        for i in range(3):
+            if self._amp[i].size:
+                arg = self._freq[i] * time_s + self._phase[i]
+                out[i] += float(np.sum(self._amp[i] * np.where(self._is_sin[i], np.sin(arg), np.cos(arg))))
+        return self.scale * out
+
+    def peak(self, duration_s: float, sample_time_s: float) -> float:
+        """Largest ``|f_i(t)|`` over samples of ``[0, duration_s]``."""
+        times = np.arange(0.0, duration_s + 0.5 * sample_time_s, sample_time_s)
+        return float(max(np.max(np.abs(self(t))) for t in times)) if times.size else 0.0
+
+    def scaled(self, scale: float) -> "SinusoidalDisturbance":
+        """Same shape, another scale."""
+        return SinusoidalDisturbance(self.offsets, self.terms, scale)
+
+    def to_config(self) -> dict[str, Any]:
+        """The mapping :func:`disturbance_from_config` reads."""
+        spec: dict[str, Any] = {"scale": self.scale}
+        for axis, offset, terms in zip(AXES, self.offsets, self.terms):
+            spec[axis] = {
+                "offset": float(offset),
+                "terms": [
+                    {"amplitude": t.amplitude, "frequency_rad_s": t.frequency_rad_s, "function": t.function,
+                     "phase_rad": t.phase_rad}
+                    for t in terms
+                ],
+            }
+        return spec
+
+
+def disturbance_from_config(spec: Mapping[str, Any] | None) -> SinusoidalDisturbance:
+    """Build a disturbance from a scenario's ``disturbance:`` mapping (``None``: zero)."""
+    spec = dict(spec or {})
+    offsets, all_terms = [], []
+    for axis in AXES:
+        axis_spec = spec.get(axis) or {}
+        if not isinstance(axis_spec, Mapping):
+            raise ConfigError(f"disturbance.{axis} = {axis_spec!r} is invalid: allowed a mapping with offset and terms")
+        offsets.append(require_finite(f"disturbance.{axis}.offset", axis_spec.get("offset", 0.0)))
+        terms = []
+        for j, term in enumerate(axis_spec.get("terms") or []):
+            prefix = f"disturbance.{axis}.terms[{j}]"
+            terms.append(
+                SinusoidTerm(
+                    amplitude=require_finite(f"{prefix}.amplitude", term.get("amplitude")),
+                    frequency_rad_s=require_range(f"{prefix}.frequency_rad_s", term.get("frequency_rad_s"), 0.0, 1e4),
+                    function=require_choice(f"{prefix}.function", term.get("function", "sin"), ("sin", "cos")),
+                    phase_rad=require_finite(f"{prefix}.phase_rad", term.get("phase_rad", 0.0)),
+                )
+            )
+        all_terms.append(terms)
+    scale = require_finite("disturbance.scale", spec.get("scale", 1.0))
+    return SinusoidalDisturbance(offsets, all_terms, scale)

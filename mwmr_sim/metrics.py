@@ -1,0 +1,145 @@
+"""Metrics of a run and the per-run CSV (shared by experiment, sim and report).
+
+Definitions (also in the README):
+
+* ``iae`` [x, y, phi]: ``sum_k |r_k - z_k| T`` [m s, m s, rad s].
+* ``iae_disturbance`` [x, y, w]: ``sum_k |f_k - f_hat_k| T``.
+* ``steady_max_abs_error``: ``max |r - z|`` per axis over ``t >= 20 s``.
+* ``observer_convergence_s``: the first sample time after which the
+  estimation error stays within 10 % of the disturbance's peak
+  (``max_i,k |f_i,k|``) on every axis until the end; ``null`` for plain MPC.
+* ``constraint_violations``: samples where ``|u| > u_max``, ``|du| > du_max``,
+  ``|w| > w_max`` or ``|w_k - w_{k-1}| / T > a_max`` (1e-9 tolerance).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mwmr_control.model import coupling_residual
+from mwmr_control.mpc import wrap_angle
+from mwmr_sim.batch import RunLog
+from mwmr_sim.scenario import Scenario
+
+STEADY_STATE_START_S = 20.0
+CONVERGENCE_FRACTION = 0.1
+TOLERANCE = 1e-9
+CSV_COLUMNS = ("t,x,y,phi,x_ref,y_ref,phi_ref,w1,w2,w3,w4,f_x,f_y,f_w,fhat_x,fhat_y,fhat_w").split(",")
+
+
+def tracking_error(log: RunLog) -> np.ndarray:
+    """``r - z`` (N, 3), heading wrapped to ``[-pi, pi)``."""
+    err = log.reference[:, :3] - log.pose
+    err[:, 2] = wrap_angle(err[:, 2])
+    return err
+
+
+def convergence_time(time_s: np.ndarray, error: np.ndarray, peak: float) -> float | None:
+    """First time after which ``max_i |error_i| <= 0.1 peak`` holds to the end."""
+    if peak <= 0.0:
+        return 0.0
+    outside = np.max(np.abs(error), axis=1) > CONVERGENCE_FRACTION * peak
+    if not outside.any():
+        return float(time_s[0])
+    last = int(np.nonzero(outside)[0][-1])
+    return float(time_s[last + 1]) if last + 1 < len(time_s) else None
+
+
+def run_metrics(log: RunLog, scenario: Scenario) -> dict[str, Any]:
+    """All metrics of one run as plain JSON-able values."""
+    t_s = scenario.sample_time_s
+    err = tracking_error(log)
+    steady = log.time_s >= STEADY_STATE_START_S
+    est_err = log.disturbance - log.estimate
+    peak = float(np.max(np.abs(log.disturbance))) if log.disturbance.size else 0.0
+    mpc = scenario.mpc
+    u_hi, u_lo = np.asarray(mpc.torque_max_n_m), np.asarray(mpc.torque_min_n_m)
+    du_hi, du_lo = np.asarray(mpc.torque_rate_max_n_m), np.asarray(mpc.torque_rate_min_n_m)
+    w = log.wheel_command
+    dw = np.diff(np.vstack([np.zeros((1, 4)), w]), axis=0) / t_s
+    violation = (
+        np.any(log.torque > u_hi + TOLERANCE, axis=1)
+        | np.any(log.torque < u_lo - TOLERANCE, axis=1)
+        | np.any(log.torque_rate > du_hi + TOLERANCE, axis=1)
+        | np.any(log.torque_rate < du_lo - TOLERANCE, axis=1)
+        | np.any(np.abs(w) > scenario.limits.max_wheel_speed_rad_s + TOLERANCE, axis=1)
+        | np.any(np.abs(dw) > scenario.limits.max_wheel_acceleration_rad_s2 + 1e-6, axis=1)
+    )
+    solve_ms = log.solve_time_s * 1e3
+    step_ms = log.step_time_s * 1e3
+    has_observer = log.controller != "mpc"
+    return {
+        "controller": log.controller,
+        "run_index": log.run_index,
+        "iae": (np.sum(np.abs(err), axis=0) * t_s).tolist(),
+        "iae_disturbance": (np.sum(np.abs(est_err), axis=0) * t_s).tolist(),
+        "steady_max_abs_error": (np.max(np.abs(err[steady]), axis=0) if steady.any() else np.zeros(3)).tolist(),
+        "observer_convergence_s": convergence_time(log.time_s, est_err, peak) if has_observer else None,
+        "max_abs_u": float(np.max(np.abs(log.torque))),
+        "max_abs_du": float(np.max(np.abs(log.torque_rate))),
+        "max_abs_wheel_speed": float(np.max(np.abs(w))),
+        "constraint_violations": int(np.count_nonzero(violation)),
+        "coupling_residual_max": float(np.max(np.abs(coupling_residual(w)))),
+        "solve_time_ms": {"median": float(np.median(solve_ms)), "p99": float(np.percentile(solve_ms, 99))},
+        "step_time_ms": {"median": float(np.median(step_ms)), "p99": float(np.percentile(step_ms, 99))},
+        "solver_failures": int(np.count_nonzero(~log.solved)),
+        "steps": int(len(log.time_s)),
+    }
+
+
+def write_run_csv(log: RunLog, path: Path) -> None:
+    """One row per sample with :data:`CSV_COLUMNS`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = np.column_stack(
+        [log.time_s, log.pose, log.reference[:, :3], log.wheel_command, log.disturbance, log.estimate]
+    )
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(CSV_COLUMNS)
+        for row in data:
+            writer.writerow([f"{v:.10g}" for v in row])
+
+
+def summarize(per_run: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per-controller medians over runs (and worst cases where they matter)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in dict.fromkeys(r["controller"] for r in per_run):
+        runs = [r for r in per_run if r["controller"] == name]
+        conv = [r["observer_convergence_s"] for r in runs]
+        out[name] = {
+            "runs": len(runs),
+            "median_iae_sum": float(np.median([sum(r["iae"]) for r in runs])),
+            "median_iae_disturbance_sum": float(np.median([sum(r["iae_disturbance"]) for r in runs])),
+            "max_steady_position_error_m": float(max(max(r["steady_max_abs_error"][:2]) for r in runs)),
+            "max_steady_heading_error_rad": float(max(r["steady_max_abs_error"][2] for r in runs)),
+            "max_observer_convergence_s": None if any(c is None for c in conv) else float(max(conv)),
+            "constraint_violations": int(sum(r["constraint_violations"] for r in runs)),
+            "coupling_residual_max": float(max(r["coupling_residual_max"] for r in runs)),
+            "solver_failures": int(sum(r["solver_failures"] for r in runs)),
+            "median_solve_time_ms": float(np.median([r["solve_time_ms"]["median"] for r in runs])),
+        }
+    return out
+
+
+def format_table(summary: dict[str, dict[str, Any]]) -> str:
+    """A fixed-width table of :func:`summarize`'s output, units in the header."""
+    header = (
+        f"{'controller':<10} {'runs':>4} {'IAE [m s+rad s]':>15} {'IAE f [..]':>11} {'steady pos [mm]':>15} "
+        f"{'steady yaw [mrad]':>17} {'conv. [s]':>9} {'viol.':>5} {'coupling':>9} {'fails':>5} {'solve [ms]':>10}"
+    )
+    lines = [header, "-" * len(header)]
+    for name, s in summary.items():
+        conv = "-" if s["max_observer_convergence_s"] is None else f"{s['max_observer_convergence_s']:.1f}"
+        if name == "mpc":
+            conv = "n/a"
+        lines.append(
+            f"{name:<10} {s['runs']:>4} {s['median_iae_sum']:>15.4f} {s['median_iae_disturbance_sum']:>11.4f} "
+            f"{1e3 * s['max_steady_position_error_m']:>15.3f} {1e3 * s['max_steady_heading_error_rad']:>17.3f} "
+            f"{conv:>9} {s['constraint_violations']:>5} {s['coupling_residual_max']:>9.1e} "
+            f"{s['solver_failures']:>5} {s['median_solve_time_ms']:>10.4f}"
+        )
+    return "\n".join(lines)

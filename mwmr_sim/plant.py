@@ -1,0 +1,155 @@
+"""Simulated Mecanum base (paper eq. 47) with optional realism beyond the paper.
+
+``z_dot = D(phi) (J_r_true w_applied + f(t))``: the kinematics with the
+lumped body-frame disturbance, integrated with fixed-step RK4 sub-steps while
+the wheel command is held over the sample (zero-order hold).
+
+Off by default, each: model mismatch (true wheel radius and half-lengths
+differ from the controller's), odometry noise (seeded), and a first-order
+lag between the command and the wheel speeds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from mwmr_control.model import MecanumParams, body_to_world, wheel_to_body_jacobian
+from mwmr_control.validation import require_int_range, require_non_negative, require_range
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Simulation options.
+
+    Attributes
+    ----------
+    rk4_substeps : int
+        RK4 steps per sample (>= 1).
+    wheel_radius_scale, half_length_scale, half_width_scale : float
+        True value = nominal value x scale (1.0: no mismatch).
+    odom_position_noise_std_m, odom_yaw_noise_std_rad : float
+        Std. dev. of white noise added to the published pose.
+    wheel_lag_time_constant_s : float
+        First-order lag of wheel speeds behind the command [s]; 0: none.
+    seed : int
+        Seed of the noise generator.
+    """
+
+    rk4_substeps: int = 10
+    wheel_radius_scale: float = 1.0
+    half_length_scale: float = 1.0
+    half_width_scale: float = 1.0
+    odom_position_noise_std_m: float = 0.0
+    odom_yaw_noise_std_rad: float = 0.0
+    wheel_lag_time_constant_s: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        require_int_range("rk4_substeps", self.rk4_substeps, 1, 1000)
+        for name in ("wheel_radius_scale", "half_length_scale", "half_width_scale"):
+            require_range(name, getattr(self, name), 0.5, 2.0)
+        require_non_negative("odom_position_noise_std_m", self.odom_position_noise_std_m, upper=1.0)
+        require_non_negative("odom_yaw_noise_std_rad", self.odom_yaw_noise_std_rad, upper=1.0)
+        require_non_negative("wheel_lag_time_constant_s", self.wheel_lag_time_constant_s, upper=10.0)
+        require_int_range("seed", self.seed, 0, 2**32 - 1)
+
+
+@dataclass
+class PlantMeasurement:
+    """What the plant publishes at one instant.
+
+    Attributes
+    ----------
+    time_s : float
+    pose : numpy.ndarray, shape (3,)
+        Measured ``(x, y, phi)`` (with noise if enabled) [m, m, rad].
+    twist_body : numpy.ndarray, shape (3,)
+        True body twist ``J_r w + f`` [m/s, m/s, rad/s].
+    wheel_speeds : numpy.ndarray, shape (4,)
+        Actual wheel speeds [rad/s].
+    disturbance_body : numpy.ndarray, shape (3,)
+        True ``f(t)``.
+    """
+
+    time_s: float
+    pose: np.ndarray
+    twist_body: np.ndarray
+    wheel_speeds: np.ndarray
+    disturbance_body: np.ndarray
+
+
+class MecanumPlant:
+    """Simulated base.
+
+    Parameters
+    ----------
+    nominal : MecanumParams
+        The controller's parameters; the plant's true ones are these scaled
+        by the :class:`PlantConfig` factors.
+    config : PlantConfig
+    disturbance : callable
+        ``f(t)`` (3,) in the body frame.
+    initial_pose : numpy.ndarray, shape (3,)
+    """
+
+    def __init__(
+        self,
+        nominal: MecanumParams,
+        config: PlantConfig,
+        disturbance: Callable[[float], np.ndarray],
+        initial_pose: np.ndarray,
+    ) -> None:
+        self.config = config
+        self.true_params = nominal.with_changes(
+            wheel_radius_m=nominal.wheel_radius_m * config.wheel_radius_scale,
+            half_length_m=nominal.half_length_m * config.half_length_scale,
+            half_width_m=nominal.half_width_m * config.half_width_scale,
+        )
+        self._jr = wheel_to_body_jacobian(self.true_params)
+        self.disturbance = disturbance
+        self._rng = np.random.default_rng(config.seed)
+        self.time_s = 0.0
+        self.pose = np.asarray(initial_pose, dtype=float).copy()
+        self.wheel_speeds = np.zeros(4)
+        self._command = np.zeros(4)
+
+    def _derivative(self, t: float, pose: np.ndarray, wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        twist = self._jr @ wheels + self.disturbance(t)
+        tau = self.config.wheel_lag_time_constant_s
+        wheel_rate = (self._command - wheels) / tau if tau > 0.0 else np.zeros(4)
+        return body_to_world(pose[2], twist), wheel_rate
+
+    def measure(self) -> PlantMeasurement:
+        """Sample the outputs at the current time."""
+        c = self.config
+        pose = self.pose.copy()
+        if c.odom_position_noise_std_m > 0.0 or c.odom_yaw_noise_std_rad > 0.0:
+            pose += self._rng.normal(0.0, 1.0, 3) * np.array(
+                [c.odom_position_noise_std_m, c.odom_position_noise_std_m, c.odom_yaw_noise_std_rad]
+            )
+        wheels = self.wheel_speeds if c.wheel_lag_time_constant_s > 0.0 else self._command
+        disturbance = np.asarray(self.disturbance(self.time_s), dtype=float)
+        return PlantMeasurement(self.time_s, pose, self._jr @ wheels + disturbance, wheels.copy(), disturbance)
+
+    def step(self, wheel_command: np.ndarray, sample_time_s: float) -> None:
+        """Hold ``wheel_command`` (4,) [rad/s] for ``sample_time_s`` and integrate (RK4)."""
+        self._command = np.asarray(wheel_command, dtype=float).copy()
+        lag = self.config.wheel_lag_time_constant_s > 0.0
+        if not lag:
+            self.wheel_speeds = self._command.copy()
+        n = self.config.rk4_substeps
+        h = sample_time_s / n
+        t, pose, wheels = self.time_s, self.pose, self.wheel_speeds
+        for _ in range(n):
+            k1p, k1w = self._derivative(t, pose, wheels)
+            k2p, k2w = self._derivative(t + 0.5 * h, pose + 0.5 * h * k1p, wheels + 0.5 * h * k1w)
+            k3p, k3w = self._derivative(t + 0.5 * h, pose + 0.5 * h * k2p, wheels + 0.5 * h * k2w)
+            k4p, k4w = self._derivative(t + h, pose + h * k3p, wheels + h * k3w)
+            pose = pose + (h / 6.0) * (k1p + 2 * k2p + 2 * k3p + k4p)
+            wheels = wheels + (h / 6.0) * (k1w + 2 * k2w + 2 * k3w + k4w)
+            t += h
+        self.pose, self.wheel_speeds = pose, wheels
+        self.time_s = self.time_s + sample_time_s

@@ -1,0 +1,191 @@
+"""Scenario files (``config/scenarios/*.yaml``): one simulation case, fully specified.
+
+A scenario names the robot, the reference, the start pose, the disturbance,
+the MPC, wheel limits, every observer's parameters and the plant options.
+Case 2's Monte Carlo is described by per-run steps: run ``n_e`` (1-based)
+starts at ``initial_pose + n_e * initial_pose_step_per_run`` and scales the
+disturbance by ``n_e * disturbance_scale_per_run``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from mwmr_control.compensation import WheelLimits
+from mwmr_control.model import MecanumParams
+from mwmr_control.mpc import MpcConfig
+from mwmr_control.observers import OBSERVERS, observer_config
+from mwmr_control.reference import ReferenceTrajectory, reference_from_config
+from mwmr_control.validation import ConfigError, require_int_range, require_positive, require_vector
+from mwmr_sim.disturbance import SinusoidalDisturbance, disturbance_from_config
+from mwmr_sim.plant import PlantConfig
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def scenario_dirs() -> list[Path]:
+    """Where named scenarios are looked up: the source tree, then the installed share."""
+    dirs = [PACKAGE_ROOT / "config" / "scenarios"]
+    import sys
+
+    dirs.append(Path(sys.prefix) / "share" / "mwmr_control" / "config" / "scenarios")
+    return dirs
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given, or a scenario name such as ``rectangle``."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") and path.exists():
+        return path
+    for directory in scenario_dirs():
+        candidate = directory / f"{name_or_path}.yaml"
+        if candidate.exists():
+            return candidate
+    known = sorted({p.stem for d in scenario_dirs() if d.is_dir() for p in d.glob("*.yaml")})
+    raise ConfigError(f"scenario = {str(name_or_path)!r} is invalid: allowed a YAML path or one of {', '.join(known)}")
+
+
+def dataclass_from_mapping(cls: type, values: Mapping[str, Any] | None, section: str) -> Any:
+    """Build a frozen config dataclass; unknown keys name the section and the allowed keys."""
+    values = dict(values or {})
+    allowed = {f.name for f in fields(cls)}
+    for key in values:
+        if key not in allowed:
+            raise ConfigError(
+                f"{section}.{key} = {values[key]!r} is invalid: unknown parameter; allowed {', '.join(sorted(allowed))}"
+            )
+    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    try:
+        return cls(**converted)
+    except ConfigError as exc:
+        raise ConfigError(f"{section}.{exc}") from None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully resolved simulation case for one run.
+
+    Attributes
+    ----------
+    name : str
+    run_index : int
+        ``n_e`` (1-based) for Monte Carlo scenarios, 1 otherwise.
+    duration_s, sample_time_s : float
+    robot : MecanumParams
+    reference : ReferenceTrajectory
+    initial_pose : numpy.ndarray, shape (3,)
+    disturbance : SinusoidalDisturbance
+    mpc : MpcConfig
+    limits : WheelLimits
+    observers : dict of str to config dataclass
+    plant : PlantConfig
+    runs : int
+        Default number of Monte Carlo runs (1: a single case).
+    source : dict
+        The YAML mapping the scenario came from (stored in logs).
+    """
+
+    name: str
+    run_index: int
+    duration_s: float
+    sample_time_s: float
+    robot: MecanumParams
+    reference: ReferenceTrajectory
+    initial_pose: np.ndarray
+    disturbance: SinusoidalDisturbance
+    mpc: MpcConfig
+    limits: WheelLimits
+    observers: dict[str, Any]
+    plant: PlantConfig
+    runs: int
+    source: dict[str, Any] = field(repr=False)
+    path: Path | None = None
+
+    @property
+    def steps(self) -> int:
+        """Number of control samples."""
+        return int(round(self.duration_s / self.sample_time_s))
+
+
+def load_scenario(name_or_path: str | Path, run_index: int = 1, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Read and validate a scenario for run ``run_index``.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        ``rectangle``, ``s_shape`` or a YAML path.
+    run_index : int
+        ``n_e`` in ``1 .. 10000``.
+    overrides : mapping, optional
+        Top-level keys replacing the file's (e.g. ``{"duration_s": 20}``).
+    """
+    path = resolve_scenario_path(name_or_path)
+    with path.open() as handle:
+        source = yaml.safe_load(handle) or {}
+    if not isinstance(source, dict):
+        raise ConfigError(f"scenario file {str(path)!r} is invalid: allowed a YAML mapping")
+    source.update(dict(overrides or {}))
+    return scenario_from_mapping(source, run_index, base_dir=path.parent, path=path)
+
+
+def scenario_from_mapping(
+    source: Mapping[str, Any], run_index: int = 1, base_dir: Path | None = None, path: Path | None = None
+) -> Scenario:
+    """Validate a scenario mapping (the content of a scenario YAML)."""
+    source = dict(source)
+    run_index = require_int_range("run_index", run_index, 1, 10000)
+    sample_time = require_positive("sample_time_s", source.get("sample_time_s", 0.1), upper=10.0)
+    duration = require_positive("duration_s", source.get("duration_s", 160.0), upper=1e6)
+    robot = dataclass_from_mapping(MecanumParams, source.get("robot"), "robot")
+    mpc_values = dict(source.get("mpc") or {})
+    mpc_values.setdefault("sample_time_s", sample_time)
+    mpc = dataclass_from_mapping(MpcConfig, mpc_values, "mpc")
+    if abs(mpc.sample_time_s - sample_time) > 1e-12:
+        raise ConfigError(f"mpc.sample_time_s = {mpc.sample_time_s!r} is invalid: allowed sample_time_s = {sample_time}")
+    limits = dataclass_from_mapping(WheelLimits, source.get("limits"), "limits")
+    plant = dataclass_from_mapping(PlantConfig, source.get("plant"), "plant")
+    observer_values = dict(source.get("observers") or {})
+    for key in observer_values:
+        if key not in OBSERVERS:
+            raise ConfigError(f"observers.{key} is invalid: allowed {', '.join(OBSERVERS)}")
+    observers = {}
+    for name in OBSERVERS:
+        try:
+            observers[name] = observer_config(name, observer_values.get(name))
+        except ConfigError as exc:
+            raise ConfigError(f"observers.{exc}") from None
+    reference = reference_from_config(source.get("reference") or {}, robot, base_dir)
+    monte_carlo = dict(source.get("monte_carlo") or {})
+    pose = np.array(require_vector("initial_pose", source.get("initial_pose", (0.0, 0.0, 0.0)), 3), dtype=float)
+    step = np.array(require_vector("monte_carlo.initial_pose_step_per_run",
+                                   monte_carlo.get("initial_pose_step_per_run", (0.0, 0.0, 0.0)), 3))
+    runs = require_int_range("monte_carlo.runs", monte_carlo.get("runs", 1), 1, 10000)
+    disturbance = disturbance_from_config(source.get("disturbance"))
+    if "disturbance_scale_per_run" in monte_carlo:
+        scale = float(monte_carlo["disturbance_scale_per_run"]) * run_index
+        disturbance = disturbance.scaled(scale * disturbance.scale)
+        pose = pose + run_index * step
+    elif monte_carlo:
+        pose = pose + run_index * step
+    return Scenario(
+        name=str(source.get("name", path.stem if path else "scenario")),
+        run_index=run_index,
+        duration_s=duration,
+        sample_time_s=sample_time,
+        robot=robot,
+        reference=reference,
+        initial_pose=pose,
+        disturbance=disturbance,
+        mpc=mpc,
+        limits=limits,
+        observers=observers,
+        plant=plant,
+        runs=runs,
+        source=source,
+        path=path,
+    )

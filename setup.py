@@ -1,0 +1,66 @@
+"""ament_python package mwmr_control: AVPSMO-MPC for a four-wheel Mecanum base."""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "mwmr_control"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[
+        "mwmr_control",
+        "mwmr_control.nodes",
+        "mwmr_sim",
+        "mwmr_sim.nodes",
+        "mwmr_sim.tools",
+    ],
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml") + glob("config/scenarios/*.csv")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    python_requires=">=3.10",
+    install_requires=[
+        "setuptools",
+        "numpy>=1.24",
+        "scipy>=1.10",
+        "osqp>=1.0",
+        "PyYAML>=6",
+        "mcap>=1.1",
+        "matplotlib>=3.7",
+        "tqdm>=4.60",
+    ],
+    extras_require={
+        # ROS 2 Jazzy from PyPI wheels, for machines without a ROS install.
+        "ros": ["ros-jazzy-rclpy", "ros-jazzy-common-interfaces", "ros-jazzy-rmw-fastrtps-cpp"],
+        "test": [
+            "pytest>=7",
+            "mcap-ros2-support>=0.5",
+            "rosbags>=0.9",
+            "colcon-core",
+            "colcon-ros",
+            "colcon-python-setup-py",
+        ],
+        "bench": ["cvxpy>=1.4"],
+    },
+    zip_safe=True,
+    maintainer="mwmr developers",
+    maintainer_email="dev@mwmr.invalid",
+    description="AVPSMO-MPC trajectory tracking for a four-wheel Mecanum base (ROS 2 Jazzy)",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "plant_node = mwmr_sim.nodes.plant_node:main",
+            "reference_node = mwmr_control.nodes.reference_node:main",
+            "observer_node = mwmr_control.nodes.observer_node:main",
+            "mpc_node = mwmr_control.nodes.mpc_node:main",
+            "recorder_node = mwmr_sim.nodes.recorder_node:main",
+            "replay_node = mwmr_sim.nodes.replay_node:main",
+            "mwmr = mwmr_sim.tools.cli:main",
+        ],
+    },
+)
