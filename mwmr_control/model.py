@@ -226,6 +226,10 @@ class NominalDynamics:
         self.inertia_inv = np.linalg.inv(self.inertia)
         self.jr = wheel_to_body_jacobian(params)
         self.jv = body_to_wheel_jacobian(params)
+        # Closed forms used by discrete() (derived in its docstring).
+        self.jr_minv = self.jr @ self.inertia_inv  # (3, 4)
+        self.damping = params.viscous_friction_n_m_s * np.diag(np.diag(self.jr @ self.inertia_inv @ self.jv))
+        self.skew = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
     def continuous(self, phi: float, phi_dot: float) -> tuple[np.ndarray, np.ndarray]:
         """``A(phi, phi_dot)`` (6, 6) and ``B(phi)`` (6, 4) of eq. (15)."""
@@ -252,13 +256,24 @@ class NominalDynamics:
         the wheels over ``[t_k, t_{k+1}]``, so the position advances with the
         *new* velocity, ``p_{k+1} = p_k + T v_{k+1}``. With forward Euler the
         prediction lags the plant by one sample and the MPC cuts corners.
+
+        Closed forms (equal to :meth:`continuous`, checked by a test):
+        ``J^+ J_dot = phi_dot S`` with ``S = [[0, 1, 0], [-1, 0, 0], [0, 0, 0]]``,
+        and ``J^+ M^-1 J = J_r M^-1 J_v``, which is diagonal and, its x and y
+        entries being equal, rotation invariant; ``r J^+ M^-1 = D(phi) J_r M^-1``.
         """
-        a, b = self.continuous(phi, phi_dot)
-        g = np.eye(6) + sample_time_s * a
-        h = sample_time_s * b
+        t = sample_time_s
+        g = np.eye(6)
+        h = np.zeros((6, 4))
+        g22 = np.eye(3) - t * (phi_dot * self.skew + self.damping)
+        h2 = t * (rotation(phi) @ self.jr_minv)
+        g[3:6, 3:6] = g22
+        h[3:6, :] = h2
         if semi_implicit:
-            g[0:3, 3:6] = sample_time_s * g[3:6, 3:6]
-            h[0:3, :] = sample_time_s * h[3:6, :]
+            g[0:3, 3:6] = t * g22
+            h[0:3, :] = t * h2
+        else:
+            g[0:3, 3:6] = t * np.eye(3)
         return g, h
 
     def friction_torque(self, wheel_speeds: np.ndarray) -> np.ndarray:

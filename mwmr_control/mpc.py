@@ -221,6 +221,8 @@ class ModelPredictiveController:
         self._a_dense = np.zeros((n_con, self._n_var))
         self._a_dense[: self._n_var] = self._e_bar
         self._a_dense[self._n_var : 2 * self._n_var] = np.eye(self._n_var)
+        self._diag = np.diag_indices(self._n_var)
+        self._g22_base = np.eye(3) - config.sample_time_s * self.dynamics.damping
         self._solver: osqp.OSQP | None = None
         self.previous_torque = np.zeros(INPUT_SIZE)
         self._previous_plan: np.ndarray | None = None
@@ -278,25 +280,43 @@ class ModelPredictiveController:
         """
         np_, t = self._np, self.config.sample_time_s
         dyn = self.dynamics
+        semi = self.config.semi_implicit
         x_free = np.empty(STATE_SIZE * np_)
         z = np.zeros((STATE_SIZE * np_, self._n_var))
-        x = np.asarray(state, float)
-        sens = np.zeros((STATE_SIZE, self._n_var))
+        state = np.asarray(state, float)
+        pos, vel = state[:3].copy(), state[3:].copy()
+        sens_p = np.zeros((3, self._n_var))
+        sens_v = np.zeros((3, self._n_var))
         u_prev = self.previous_torque
         coulomb = self.params.static_friction_n_m > 0.0 and wheel_speeds is not None
+        # G_j = [[I, T G22], [0, G22]] (semi-implicit) with G22 = I - T (phi_dot S + D_theta C)
+        # and H_j = [[T H2], [H2]] with H2 = T D(phi) J_r M^-1 (see NominalDynamics.discrete).
         for j in range(np_):
             if j == 0:
-                phi, phi_dot = x[2], x[5]
+                phi, phi_dot = state[2], state[5]
             else:
                 phi, phi_dot = reference[j, 2], reference[j, 5]
-            g, h = dyn.discrete(phi, phi_dot, t, self.config.semi_implicit)
-            x = g @ x + h @ u_prev
+            g22 = self._g22_base - (t * phi_dot) * dyn.skew
+            c, s = np.cos(phi), np.sin(phi)
+            h2 = t * (np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ dyn.jr_minv)
+            vel_next = g22 @ vel + h2 @ u_prev
             if coulomb:
-                x = x + dyn.static_friction_drift(phi, wheel_speeds, t)
-            sens = g @ sens
-            sens[:, : self._acting[j].shape[1]] += h @ self._acting[j]
-            x_free[STATE_SIZE * j : STATE_SIZE * (j + 1)] = x
-            z[STATE_SIZE * j : STATE_SIZE * (j + 1)] = sens
+                vel_next = vel_next + dyn.static_friction_drift(phi, wheel_speeds, t)[3:]
+            sens_v_next = g22 @ sens_v
+            width = INPUT_SIZE * (min(j, self._nc - 1) + 1)
+            sens_v_next[:, :width].reshape(3, -1, INPUT_SIZE)[...] += h2[:, None, :]
+            if semi:
+                pos = pos + t * vel_next
+                sens_p = sens_p + t * sens_v_next
+            else:
+                pos = pos + t * vel
+                sens_p = sens_p + t * sens_v
+            vel, sens_v = vel_next, sens_v_next
+            row = STATE_SIZE * j
+            x_free[row : row + 3] = pos
+            x_free[row + 3 : row + 6] = vel
+            z[row : row + 3] = sens_p
+            z[row + 3 : row + 6] = sens_v
         return x_free, z
 
     # ------------------------------------------------------------------ step
@@ -331,7 +351,7 @@ class ModelPredictiveController:
         x_free, z = self.prediction_matrices(state, reference, wheel_speeds)
         qz = z * self._q_bar[:, None]
         p_dense = 2.0 * (z.T @ qz)
-        p_dense[np.diag_indices_from(p_dense)] += 2.0 * self._p_bar
+        p_dense[self._diag] += 2.0 * self._p_bar
         q = 2.0 * qz.T @ (x_free - ref.reshape(-1))
         u_stack = np.tile(self.previous_torque, self._nc)
         lower = [self._u_lo - u_stack, self._du_lo]
@@ -344,7 +364,8 @@ class ModelPredictiveController:
         if self._solver is None:
             self._setup_solver(p_dense, q, lower_v, upper_v)
         else:
-            update = dict(Px=self._p_pattern.values(np.triu(p_dense)), q=q, l=lower_v, u=upper_v)
+            # The pattern is the upper triangle, so values() reads only those entries.
+            update = dict(Px=self._p_pattern.values(p_dense), q=q, l=lower_v, u=upper_v)
             if self._state_bounds:
                 update["Ax"] = self._a_pattern.values(self._a_dense)
             self._solver.update(**update)

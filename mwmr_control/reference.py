@@ -8,6 +8,7 @@ Each trajectory gives the reference state ``(x, y, phi, x_dot, y_dot, phi_dot)``
 from __future__ import annotations
 
 import csv
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,13 +50,13 @@ def _integrate_constant_twist(pose: np.ndarray, twist: np.ndarray, tau: float) -
 
     With ``phi(s) = phi0 + omega s``, the world displacement is
     ``int_0^tau D(phi(s)) ds @ v``, which has the closed form below
-    (``sinc`` keeps it exact and smooth as ``omega -> 0``).
+    (the ``sin(x)/x`` factor keeps it exact and smooth as ``omega -> 0``).
     """
-    vx, vy, omega = twist
+    vx, vy, omega = (float(v) for v in twist)
     half = 0.5 * omega * tau
-    mid = pose[2] + half
-    factor = tau * np.sinc(half / np.pi)  # numpy sinc(x) = sin(pi x) / (pi x)
-    ic, is_ = factor * np.cos(mid), factor * np.sin(mid)
+    mid = float(pose[2]) + half
+    factor = tau * (math.sin(half) / half if abs(half) > 1e-12 else 1.0 - half * half / 6.0)
+    ic, is_ = factor * math.cos(mid), factor * math.sin(mid)
     return np.array([pose[0] + vx * ic - vy * is_, pose[1] + vx * is_ + vy * ic, pose[2] + omega * tau])
 
 

@@ -7,6 +7,7 @@ A spec per axis (``x``, ``y``, ``w``) is a constant ``offset`` plus terms
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -42,18 +43,25 @@ class SinusoidalDisturbance:
         self.offsets = np.asarray(offsets, dtype=float)
         self.terms = [list(t) for t in terms]
         self.scale = float(scale)
-        self._amp = [np.array([t.amplitude for t in axis]) for axis in self.terms]
-        self._freq = [np.array([t.frequency_rad_s for t in axis]) for axis in self.terms]
-        self._phase = [np.array([t.phase_rad for t in axis]) for axis in self.terms]
-        self._is_sin = [np.array([t.function == "sin" for t in axis]) for axis in self.terms]
+        # Plain-float tables: the plant calls this 4 times per RK4 sub-step,
+        # where numpy's per-call overhead would dominate.
+        self._tables = [
+            tuple((t.amplitude, t.frequency_rad_s, t.phase_rad, t.function == "sin") for t in axis) for axis in self.terms
+        ]
+
+    def components(self, time_s: float) -> tuple[float, float, float]:
+        """``f(t)`` as three floats (fast path for the integrator)."""
+        out = []
+        for offset, table in zip(self.offsets.tolist(), self._tables):
+            value = offset
+            for amplitude, frequency, phase, is_sin in table:
+                arg = frequency * time_s + phase
+                value += amplitude * (math.sin(arg) if is_sin else math.cos(arg))
+            out.append(self.scale * value)
+        return out[0], out[1], out[2]
 
     def __call__(self, time_s: float) -> np.ndarray:
-        out = self.offsets.copy()
-        for i in range(3):
-            if self._amp[i].size:
-                arg = self._freq[i] * time_s + self._phase[i]
-                out[i] += float(np.sum(self._amp[i] * np.where(self._is_sin[i], np.sin(arg), np.cos(arg))))
-        return self.scale * out
+        return np.array(self.components(time_s))
 
     def peak(self, duration_s: float, sample_time_s: float) -> float:
         """Largest ``|f_i(t)|`` over samples of ``[0, duration_s]``."""

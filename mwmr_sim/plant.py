@@ -12,11 +12,12 @@ lag between the command and the wheel speeds.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Callable
 
 import numpy as np
 
-from mwmr_control.model import MecanumParams, body_to_world, wheel_to_body_jacobian
+from mwmr_control.model import MecanumParams, wheel_to_body_jacobian
 from mwmr_control.validation import require_int_range, require_non_negative, require_range
 
 
@@ -38,7 +39,7 @@ class PlantConfig:
         Seed of the noise generator.
     """
 
-    rk4_substeps: int = 10
+    rk4_substeps: int = 4
     wheel_radius_scale: float = 1.0
     half_length_scale: float = 1.0
     half_width_scale: float = 1.0
@@ -109,6 +110,8 @@ class MecanumPlant:
             half_width_m=nominal.half_width_m * config.half_width_scale,
         )
         self._jr = wheel_to_body_jacobian(self.true_params)
+        self._jr_rows = tuple(tuple(row) for row in self._jr.tolist())
+        self._command_floats = (0.0, 0.0, 0.0, 0.0)
         self.disturbance = disturbance
         self._rng = np.random.default_rng(config.seed)
         self.time_s = 0.0
@@ -116,11 +119,30 @@ class MecanumPlant:
         self.wheel_speeds = np.zeros(4)
         self._command = np.zeros(4)
 
-    def _derivative(self, t: float, pose: np.ndarray, wheels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        twist = self._jr @ wheels + self.disturbance(t)
+    def _disturbance(self, t: float) -> tuple[float, float, float]:
+        components = getattr(self.disturbance, "components", None)
+        if components is not None:
+            return components(t)
+        fx, fy, fw = np.asarray(self.disturbance(t), dtype=float)
+        return float(fx), float(fy), float(fw)
+
+    def _derivative(
+        self, t: float, pose: tuple[float, float, float], wheels: tuple[float, ...]
+    ) -> tuple[tuple[float, float, float], tuple[float, ...]]:
+        """Pose and wheel-speed rates, in plain floats (this is the hot loop)."""
+        jr = self._jr_rows
+        fx, fy, fw = self._disturbance(t)
+        vx = jr[0][0] * wheels[0] + jr[0][1] * wheels[1] + jr[0][2] * wheels[2] + jr[0][3] * wheels[3] + fx
+        vy = jr[1][0] * wheels[0] + jr[1][1] * wheels[1] + jr[1][2] * wheels[2] + jr[1][3] * wheels[3] + fy
+        om = jr[2][0] * wheels[0] + jr[2][1] * wheels[1] + jr[2][2] * wheels[2] + jr[2][3] * wheels[3] + fw
+        c, s = math.cos(pose[2]), math.sin(pose[2])
         tau = self.config.wheel_lag_time_constant_s
-        wheel_rate = (self._command - wheels) / tau if tau > 0.0 else np.zeros(4)
-        return body_to_world(pose[2], twist), wheel_rate
+        if tau > 0.0:
+            cmd = self._command_floats
+            wheel_rate = tuple((cmd[i] - wheels[i]) / tau for i in range(4))
+        else:
+            wheel_rate = (0.0, 0.0, 0.0, 0.0)
+        return (c * vx - s * vy, s * vx + c * vy, om), wheel_rate
 
     def measure(self) -> PlantMeasurement:
         """Sample the outputs at the current time."""
@@ -137,19 +159,28 @@ class MecanumPlant:
     def step(self, wheel_command: np.ndarray, sample_time_s: float) -> None:
         """Hold ``wheel_command`` (4,) [rad/s] for ``sample_time_s`` and integrate (RK4)."""
         self._command = np.asarray(wheel_command, dtype=float).copy()
-        lag = self.config.wheel_lag_time_constant_s > 0.0
-        if not lag:
+        self._command_floats = tuple(self._command.tolist())
+        if self.config.wheel_lag_time_constant_s <= 0.0:
             self.wheel_speeds = self._command.copy()
         n = self.config.rk4_substeps
         h = sample_time_s / n
-        t, pose, wheels = self.time_s, self.pose, self.wheel_speeds
+        t = self.time_s
+        pose = tuple(self.pose.tolist())
+        wheels = tuple(self.wheel_speeds.tolist())
+
+        def axpy(a: float, x: tuple, y: tuple) -> tuple:
+            return tuple(yi + a * xi for xi, yi in zip(x, y))
+
         for _ in range(n):
             k1p, k1w = self._derivative(t, pose, wheels)
-            k2p, k2w = self._derivative(t + 0.5 * h, pose + 0.5 * h * k1p, wheels + 0.5 * h * k1w)
-            k3p, k3w = self._derivative(t + 0.5 * h, pose + 0.5 * h * k2p, wheels + 0.5 * h * k2w)
-            k4p, k4w = self._derivative(t + h, pose + h * k3p, wheels + h * k3w)
-            pose = pose + (h / 6.0) * (k1p + 2 * k2p + 2 * k3p + k4p)
-            wheels = wheels + (h / 6.0) * (k1w + 2 * k2w + 2 * k3w + k4w)
+            k2p, k2w = self._derivative(t + 0.5 * h, axpy(0.5 * h, k1p, pose), axpy(0.5 * h, k1w, wheels))
+            k3p, k3w = self._derivative(t + 0.5 * h, axpy(0.5 * h, k2p, pose), axpy(0.5 * h, k2w, wheels))
+            k4p, k4w = self._derivative(t + h, axpy(h, k3p, pose), axpy(h, k3w, wheels))
+            pose = tuple(p + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d) for p, a, b, c, d in zip(pose, k1p, k2p, k3p, k4p))
+            wheels = tuple(
+                w + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d) for w, a, b, c, d in zip(wheels, k1w, k2w, k3w, k4w)
+            )
             t += h
-        self.pose, self.wheel_speeds = pose, wheels
+        self.pose = np.array(pose)
+        self.wheel_speeds = np.array(wheels)
         self.time_s = self.time_s + sample_time_s

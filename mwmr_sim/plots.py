@@ -1,0 +1,181 @@
+"""Figures like the paper's (Figs. 3-16), from run logs and metrics.
+
+Headless: uses matplotlib's Agg backend. Every axis carries a label with
+units; every figure a legend.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mwmr_control.model import coupling_residual  # noqa: E402
+from mwmr_sim.batch import RunLog  # noqa: E402
+from mwmr_sim.metrics import tracking_error  # noqa: E402
+
+LABELS = {"mpc": "MPC", "avpsmo": "AVPSMO-MPC", "dpsmo": "DPSMO-MPC", "smdo": "SMDO-MPC",
+          "atsmdo": "ATSMDO-MPC", "neso": "NESO-MPC"}
+COLORS = {"mpc": "tab:gray", "avpsmo": "tab:red", "dpsmo": "tab:blue", "smdo": "tab:green",
+          "atsmdo": "tab:purple", "neso": "tab:orange"}
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_trajectories(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """x-y path of each controller against the reference (Figs. 3, 13)."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ref = logs[0].reference
+    ax.plot(ref[:, 0], ref[:, 1], "k--", lw=2.0, label="reference")
+    for log in logs:
+        ax.plot(log.pose[:, 0], log.pose[:, 1], lw=1.2, color=COLORS.get(log.controller), label=_label(log.controller))
+    ax.plot(*logs[0].pose[0, :2], "ko", ms=5, label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.axis("equal")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return _save(fig, path)
+
+
+def plot_tracking_errors(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """Tracking errors per axis against time (Figs. 4, 14)."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    names = ("x_r - x [m]", "y_r - y [m]", "phi_r - phi [rad]")
+    for log in logs:
+        err = tracking_error(log)
+        for i, ax in enumerate(axes):
+            ax.plot(log.time_s, err[:, i], lw=1.0, color=COLORS.get(log.controller), label=_label(log.controller))
+    for ax, name in zip(axes, names):
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    return _save(fig, path)
+
+
+def plot_disturbance_estimates(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """True lumped disturbance and each observer's estimate (Figs. 5, 15)."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    names = ("f_x [m/s]", "f_y [m/s]", "f_w [rad/s]")
+    truth = logs[0]
+    for i, ax in enumerate(axes):
+        ax.plot(truth.time_s, truth.disturbance[:, i], "k-", lw=2.0, label="true f")
+    for log in logs:
+        if log.controller == "mpc":
+            continue
+        for i, ax in enumerate(axes):
+            ax.plot(log.time_s, log.estimate[:, i], lw=1.0, color=COLORS.get(log.controller),
+                    label=f"{_label(log.controller).replace('-MPC', '')} estimate")
+    for ax, name in zip(axes, names):
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    return _save(fig, path)
+
+
+def plot_wheel_speeds(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """Commanded wheel speeds, one panel a wheel (Figs. 7-10)."""
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    names = ("w1 front-left", "w2 front-right", "w3 rear-left", "w4 rear-right")
+    for log in logs:
+        for i, ax in enumerate(axes):
+            ax.plot(log.time_s, log.wheel_command[:, i], lw=1.0, color=COLORS.get(log.controller),
+                    label=_label(log.controller))
+    for ax, name in zip(axes, names):
+        ax.set_ylabel(f"{name} [rad/s]")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    return _save(fig, path)
+
+
+def plot_coupling(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """Coupling check w1 + w2 = w3 + w4 (Fig. 6): both sums and the residual."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for log in logs:
+        w = log.wheel_command
+        color = COLORS.get(log.controller)
+        axes[0].plot(log.time_s, w[:, 0] + w[:, 1], lw=1.5, color=color, label=f"{_label(log.controller)} w1 + w2")
+        axes[0].plot(log.time_s, w[:, 2] + w[:, 3], lw=1.0, ls="--", color=color,
+                     label=f"{_label(log.controller)} w3 + w4")
+        axes[1].plot(log.time_s, coupling_residual(w), lw=1.0, color=color, label=_label(log.controller))
+    axes[0].set_ylabel("wheel-speed sums [rad/s]")
+    axes[1].set_ylabel("w1 + w2 - w3 - w4 [rad/s]")
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncol=2)
+    return _save(fig, path)
+
+
+def plot_iae_boxplots(per_run: Sequence[dict[str, Any]], path: Path, key: str, title: str, ylabel: str) -> Path:
+    """Boxplots over Monte Carlo runs of an IAE metric, one panel an axis (Figs. 11, 12)."""
+    controllers = list(dict.fromkeys(r["controller"] for r in per_run))
+    if key == "iae_disturbance":
+        controllers = [c for c in controllers if c != "mpc"] or controllers
+        axis_names = ("x", "y", "w")
+    else:
+        axis_names = ("x", "y", "phi")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.5))
+    for i, ax in enumerate(axes):
+        data = [[r[key][i] for r in per_run if r["controller"] == c] for c in controllers]
+        box = ax.boxplot(data, patch_artist=True)
+        for patch, name in zip(box["boxes"], controllers):
+            patch.set_facecolor(COLORS.get(name, "white"))
+            patch.set_alpha(0.6)
+        ax.set_xticks(range(1, len(controllers) + 1), [_label(c).replace("-MPC", "") for c in controllers],
+                      rotation=30)
+        ax.set_title(f"{axis_names[i]}")
+        ax.set_ylabel(ylabel)
+        ax.set_yscale("log")
+        ax.grid(True, alpha=0.3, which="both")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def write_all_figures(
+    logs: Sequence[RunLog], per_run: Sequence[dict[str, Any]], out_dir: Path, scenario_name: str
+) -> list[Path]:
+    """Every figure for an experiment; returns the written paths."""
+    out_dir = Path(out_dir)
+    run = logs[0].run_index if logs else 1
+    suffix = f"{scenario_name}, run {run}"
+    paths = [
+        plot_trajectories(logs, out_dir / "trajectory.png", f"Trajectory tracking ({suffix})"),
+        plot_tracking_errors(logs, out_dir / "tracking_errors.png", f"Tracking errors ({suffix})"),
+        plot_wheel_speeds(logs, out_dir / "wheel_speeds.png", f"Wheel-speed commands ({suffix})"),
+        plot_coupling(logs, out_dir / "coupling.png", f"Coupling constraint w1 + w2 = w3 + w4 ({suffix})"),
+    ]
+    if any(log.controller != "mpc" for log in logs):
+        paths.append(plot_disturbance_estimates(logs, out_dir / "disturbance_estimates.png",
+                                                f"Lumped disturbance and estimates ({suffix})"))
+    runs = {r["run_index"] for r in per_run}
+    if len(runs) > 1:
+        paths.append(plot_iae_boxplots(per_run, out_dir / "iae_boxplot.png", "iae",
+                                       f"Tracking IAE over {len(runs)} runs ({scenario_name})", "IAE [m s] / [rad s]"))
+        paths.append(plot_iae_boxplots(per_run, out_dir / "iae_disturbance_boxplot.png", "iae_disturbance",
+                                       f"Disturbance-estimation IAE over {len(runs)} runs ({scenario_name})",
+                                       "IAE [m] / [rad]"))
+    return paths
