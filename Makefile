@@ -1,0 +1,28 @@
+# Entry points for people and CI. Every target sets up .venv/ first.
+.PHONY: setup demo test experiment-case1 experiment-case2 bench clean
+
+setup:
+	scripts/setup.sh
+
+# The main job: four ROS 2 nodes in separate processes, lockstep, recorded to MCAP, then a report.
+demo: setup
+	.venv/bin/mwmr sim --scenario rectangle --record runs/demo/rectangle.mcap --out runs/demo --overwrite
+	.venv/bin/mwmr report runs/demo/rectangle.mcap --out runs/demo/report
+
+test: setup
+	.venv/bin/python -m pytest -q test
+
+experiment-case1: setup
+	.venv/bin/mwmr experiment rectangle --controllers mpc,avpsmo --out runs/case1
+
+experiment-case2: setup
+	.venv/bin/mwmr experiment s_shape --controllers all --runs 30 --out runs/case2
+
+bench:
+	scripts/setup.sh bench
+	.venv/bin/python benchmarks/bench_control_step.py
+	.venv/bin/python benchmarks/bench_ros_pipeline.py
+	.venv/bin/python benchmarks/bench_recorder.py
+
+clean:
+	rm -rf runs build install log .pytest_cache

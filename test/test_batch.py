@@ -1,0 +1,81 @@
+"""Closed-loop batch runs: the paper's qualitative claims on short horizons, and the tool's files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mwmr_sim.batch import run_closed_loop
+from mwmr_sim.metrics import run_metrics, tracking_error
+from mwmr_sim.scenario import load_scenario
+from mwmr_sim.tools.experiment import main as experiment_main
+from mwmr_control.validation import ConfigError
+
+
+@pytest.fixture(scope="module")
+def rectangle_runs():
+    scenario = load_scenario("rectangle", overrides={"duration_s": 40.0})
+    return scenario, {c: run_closed_loop(scenario, c) for c in ("mpc", "avpsmo")}
+
+
+def test_avpsmo_mpc_tracks_tighter_than_plain_mpc(rectangle_runs):
+    scenario, logs = rectangle_runs
+    m_mpc, m_avp = (run_metrics(logs[c], scenario) for c in ("mpc", "avpsmo"))
+    assert max(m_avp["steady_max_abs_error"][:2]) <= 0.010
+    assert max(m_mpc["steady_max_abs_error"][:2]) >= 5 * max(m_avp["steady_max_abs_error"][:2])
+
+
+def test_commands_obey_limits_and_coupling(rectangle_runs):
+    scenario, logs = rectangle_runs
+    for log in logs.values():
+        m = run_metrics(log, scenario)
+        assert m["constraint_violations"] == 0
+        assert m["coupling_residual_max"] <= 1e-9
+        assert m["max_abs_u"] <= 6.0 + 1e-9 and m["max_abs_du"] <= 0.5 + 1e-9
+        assert m["solver_failures"] == 0
+
+
+def test_observer_estimate_converges(rectangle_runs):
+    scenario, logs = rectangle_runs
+    m = run_metrics(logs["avpsmo"], scenario)
+    assert m["observer_convergence_s"] is not None and m["observer_convergence_s"] <= 2.0
+
+
+def test_runs_are_deterministic():
+    scenario = load_scenario("s_shape", 7, overrides={"duration_s": 5.0})
+    a, b = run_closed_loop(scenario, "avpsmo"), run_closed_loop(scenario, "avpsmo")
+    np.testing.assert_array_equal(a.pose, b.pose)
+
+
+def test_case2_run_index_sets_start_and_disturbance_scale():
+    s = load_scenario("s_shape", 12)
+    np.testing.assert_allclose(s.initial_pose, [4 - 0.12, 2 - 0.12, 0.0])
+    np.testing.assert_allclose(s.disturbance(0.0), 0.12 * np.array([0.5, 0.5, 0.5]), atol=1e-15)
+
+
+def test_experiment_tool_writes_metrics_csv_and_figures(tmp_path, capsys):
+    code = experiment_main(["s_shape", "--controllers", "mpc,avpsmo", "--runs", "2", "--duration", "8",
+                            "--out", str(tmp_path), "--jobs", "1", "--quiet"])
+    assert code == 0
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert len(data["per_run"]) == 4
+    for key in ("iae", "iae_disturbance", "steady_max_abs_error", "observer_convergence_s", "max_abs_u",
+                "max_abs_du", "max_abs_wheel_speed", "constraint_violations", "coupling_residual_max",
+                "solve_time_ms", "solver_failures"):
+        assert key in data["per_run"][0]
+    assert data["wall_time_s"] > 0
+    header = (tmp_path / "csv" / "avpsmo_run01.csv").read_text().splitlines()[0]
+    assert header == "t,x,y,phi,x_ref,y_ref,phi_ref,w1,w2,w3,w4,f_x,f_y,f_w,fhat_x,fhat_y,fhat_w"
+    for name in ("trajectory", "tracking_errors", "disturbance_estimates", "wheel_speeds", "coupling",
+                 "iae_boxplot", "iae_disturbance_boxplot"):
+        assert (tmp_path / "figures" / f"{name}.png").stat().st_size > 10_000
+    assert "avpsmo" in capsys.readouterr().out
+
+
+def test_bad_scenario_value_names_the_parameter(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mpc:\n  prediction_horizon: 0\nreference:\n  type: wheel_speed_segments\n  segments:\n"
+                   "    - {until_s: 1, wheel_speeds_rad_s: [1, 1, 1, 1]}\n")
+    with pytest.raises(ConfigError, match=r"mpc.prediction_horizon = 0 is invalid: allowed an integer in \[1, 200\]"):
+        load_scenario(bad)
+    assert experiment_main([str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
