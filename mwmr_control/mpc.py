@@ -372,7 +372,7 @@ class ModelPredictiveController:
             if self._previous_plan is not None:
                 shifted = np.concatenate([self._previous_plan[INPUT_SIZE:], np.zeros(INPUT_SIZE)])
                 self._solver.warm_start(x=shifted)
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         info = result.info
         if info.status_val != _OSQP_SOLVED or result.x is None or not np.all(np.isfinite(result.x)):
             self.failures += 1

@@ -201,3 +201,43 @@ def reference_from_config(spec: Mapping[str, Any], params: MecanumParams, base_d
             f"reference.type = {kind!r} is invalid: allowed wheel_speed_segments, body_velocity_segments, csv"
         )
     return PiecewiseTwistReference(spec.get("start_pose", (0.0, 0.0, 0.0)), twists)
+
+
+def resample_horizon(
+    horizon: np.ndarray, horizon_start_s: float, spacing_s: float, start_s: float, steps: int
+) -> np.ndarray:
+    """Reference states at ``start_s + j spacing_s``, ``j = 0..steps``, from a received horizon.
+
+    Used in real-time mode, where odometry and the reference are not
+    sampled at the same instants. Poses and velocities are interpolated
+    linearly between points (headings unwrapped); beyond the last point the
+    last pose moves on with the last velocity.
+
+    Parameters
+    ----------
+    horizon : numpy.ndarray, shape (M, 6)
+        States at ``horizon_start_s + i spacing_s``.
+    horizon_start_s, start_s : float
+        Times [s] (same clock).
+    spacing_s : float
+        Sample spacing [s] of both.
+    steps : int
+        Output has ``steps + 1`` rows.
+    """
+    h = np.asarray(horizon, dtype=float).copy()
+    h[:, 2] = np.unwrap(h[:, 2])
+    offsets = (start_s - horizon_start_s) / spacing_s + np.arange(steps + 1)
+    out = np.empty((steps + 1, 6))
+    last = len(h) - 1
+    for j, pos in enumerate(offsets):
+        if pos <= 0.0:
+            out[j] = h[0]
+            out[j, :3] = h[0, :3] + pos * spacing_s * h[0, 3:]
+        elif pos >= last:
+            out[j] = h[last]
+            out[j, :3] = h[last, :3] + (pos - last) * spacing_s * h[last, 3:]
+        else:
+            i = int(pos)
+            frac = pos - i
+            out[j] = (1.0 - frac) * h[i] + frac * h[i + 1]
+    return out

@@ -1,0 +1,206 @@
+"""Messages <-> numpy arrays, and the QoS profiles of the topic contract.
+
+Frames (REP-103/105): poses of ``base_link`` in ``odom``; odometry twists in
+``base_link``; reference velocities in ``odom`` axes; disturbances in
+``base_link``. Wheels are identified by joint name, never by position.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Transform, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+#: Default wheel joint names, in the core's order (FL, FR, RL, RR).
+DEFAULT_WHEEL_JOINTS = (
+    "front_left_wheel_joint",
+    "front_right_wheel_joint",
+    "rear_left_wheel_joint",
+    "rear_right_wheel_joint",
+)
+
+NS_PER_S = 1_000_000_000
+
+
+def contract_qos(lockstep: bool, depth: int = 20) -> QoSProfile:
+    """QoS of every topic of the control loop.
+
+    Reliable: a lost odometry, estimate or command would stall lockstep and
+    is never wanted on a real base either. In lockstep mode also
+    transient-local, so that messages published before a late peer matched
+    are still delivered (no start-up race); in real-time mode volatile, which
+    matches any publisher (a transient-local subscription would not match a
+    volatile driver's publisher).
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if lockstep else DurabilityPolicy.VOLATILE,
+    )
+
+
+def sensor_qos(best_effort: bool, lockstep: bool) -> QoSProfile:
+    """QoS for odometry input: best effort on request, to match drivers that publish so."""
+    if best_effort and not lockstep:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+    return contract_qos(lockstep)
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """``builtin_interfaces/Time`` to integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds to ``builtin_interfaces/Time``."""
+    ns = int(ns)
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """Planar yaw [rad] to (x, y, z, w)."""
+    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Yaw [rad] of a quaternion (ZYX convention)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def finite(values: Sequence[float]) -> bool:
+    """True when every value is a finite number."""
+    return all(math.isfinite(v) for v in values)
+
+
+# ----------------------------------------------------------------- odometry
+def make_odometry(
+    stamp_ns: int, pose: np.ndarray, twist_body: np.ndarray, frame_id: str = "odom", child_frame_id: str = "base_link"
+) -> Odometry:
+    """Odometry of ``child_frame_id`` in ``frame_id``; twist in ``child_frame_id``."""
+    msg = Odometry()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(pose[0])
+    msg.pose.pose.position.y = float(pose[1])
+    q = yaw_to_quaternion(float(pose[2]))
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = q
+    msg.twist.twist.linear.x = float(twist_body[0])
+    msg.twist.twist.linear.y = float(twist_body[1])
+    msg.twist.twist.angular.z = float(twist_body[2])
+    return msg
+
+
+def odometry_to_arrays(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
+    """``(stamp_ns, pose (3,), body twist (3,))`` from an Odometry message."""
+    p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+    pose = np.array([p.x, p.y, quaternion_to_yaw(o.x, o.y, o.z, o.w)])
+    twist = np.array([t.linear.x, t.linear.y, t.angular.z])
+    return stamp_to_ns(msg.header.stamp), pose, twist
+
+
+# ---------------------------------------------------------------- reference
+def make_reference_trajectory(
+    stamp_ns: int, horizon: np.ndarray, sample_time_s: float, frame_id: str = "odom", joint: str = "base_link"
+) -> MultiDOFJointTrajectory:
+    """Reference horizon (N, 6) as a MultiDOFJointTrajectory, one point per sample.
+
+    Point ``j`` has ``time_from_start = j T``, the pose in ``frame_id`` and the
+    velocity in ``frame_id`` axes.
+    """
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = [joint]
+    step_ns = int(round(sample_time_s * NS_PER_S))
+    for j, state in enumerate(np.asarray(horizon, dtype=float)):
+        point = MultiDOFJointTrajectoryPoint()
+        tf = Transform()
+        tf.translation.x, tf.translation.y = float(state[0]), float(state[1])
+        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = yaw_to_quaternion(float(state[2]))
+        vel = Twist()
+        vel.linear.x, vel.linear.y, vel.angular.z = float(state[3]), float(state[4]), float(state[5])
+        point.transforms = [tf]
+        point.velocities = [vel]
+        d = Duration(nanoseconds=j * step_ns).to_msg()
+        point.time_from_start = d
+        msg.points.append(point)
+    return msg
+
+
+def reference_trajectory_to_array(msg: MultiDOFJointTrajectory) -> tuple[int, np.ndarray]:
+    """``(stamp_ns, horizon (N, 6))``; headings unwrapped along the horizon."""
+    rows = []
+    for point in msg.points:
+        tf = point.transforms[0]
+        r = tf.rotation
+        vel = point.velocities[0] if point.velocities else Twist()
+        rows.append([tf.translation.x, tf.translation.y, quaternion_to_yaw(r.x, r.y, r.z, r.w),
+                     vel.linear.x, vel.linear.y, vel.angular.z])
+    horizon = np.array(rows, dtype=float).reshape(-1, 6)
+    if len(horizon):
+        horizon[:, 2] = np.unwrap(horizon[:, 2])
+    return stamp_to_ns(msg.header.stamp), horizon
+
+
+# ------------------------------------------------------------- disturbance
+def make_twist_stamped(stamp_ns: int, vector: np.ndarray, frame_id: str = "base_link") -> TwistStamped:
+    """``(f_x, f_y, f_w)`` as TwistStamped ``linear.x, linear.y, angular.z``."""
+    msg = TwistStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z = (float(v) for v in vector)
+    return msg
+
+
+def twist_stamped_to_array(msg: TwistStamped) -> tuple[int, np.ndarray]:
+    """``(stamp_ns, (f_x, f_y, f_w))``."""
+    t = msg.twist
+    return stamp_to_ns(msg.header.stamp), np.array([t.linear.x, t.linear.y, t.angular.z])
+
+
+# ------------------------------------------------------------------ wheels
+def make_joint_state(
+    stamp_ns: int, names: Sequence[str], velocity: np.ndarray | None = None, effort: np.ndarray | None = None
+) -> JointState:
+    """JointState with the given joint names and velocities [rad/s] or efforts [N m]."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    if velocity is not None:
+        msg.velocity = [float(v) for v in velocity]
+    if effort is not None:
+        msg.effort = [float(v) for v in effort]
+    return msg
+
+
+class JointOrderError(ValueError):
+    """A JointState does not name the wheels this node expects."""
+
+
+def joint_state_to_wheels(msg: JointState, names: Sequence[str], field: str = "velocity") -> tuple[int, np.ndarray]:
+    """Wheel values in ``names`` order, matched by joint name (not position).
+
+    Raises
+    ------
+    JointOrderError
+        When a wheel is missing or the field has the wrong length.
+    """
+    values = list(getattr(msg, field))
+    if len(values) != len(msg.name):
+        raise JointOrderError(f"JointState has {len(msg.name)} names but {len(values)} {field} values")
+    index = {name: i for i, name in enumerate(msg.name)}
+    missing = [n for n in names if n not in index]
+    if missing:
+        raise JointOrderError(f"JointState lacks joints {missing}; it has {list(msg.name)}")
+    return stamp_to_ns(msg.header.stamp), np.array([values[index[n]] for n in names], dtype=float)

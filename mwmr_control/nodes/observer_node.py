@@ -1,0 +1,178 @@
+"""``observer_node``: a lumped-disturbance observer (AVPSMO by default) as a ROS 2 node.
+
+Subscribes ``odom`` (the pose z) and ``wheel_commands`` (sensor_msgs/JointState,
+the wheel speeds v applied; remap it to a real base's ``/joint_states`` to
+use measured speeds); publishes ``disturbance_estimate``
+(geometry_msgs/TwistStamped: f_hat in ``base_link`` as linear.x, linear.y,
+angular.z, stamped like the odometry it used) and ``diagnostics``.
+
+Lockstep mode: odometry stamped ``t_k`` is processed once the wheel command
+stamped ``t_{k-1}`` (the one applied over the last sample) has arrived, so a
+run does not depend on message arrival order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from mwmr_control.model import MecanumParams
+from mwmr_control.nodes import parameter_info as info
+from mwmr_control.nodes.conversions import (
+    DEFAULT_WHEEL_JOINTS,
+    NS_PER_S,
+    JointOrderError,
+    contract_qos,
+    joint_state_to_wheels,
+    make_twist_stamped,
+    odometry_to_arrays,
+    sensor_qos,
+)
+from mwmr_control.nodes.params import ConfigSection, install_validator
+from mwmr_control.nodes.runtime import run_node
+from mwmr_control.observers import OBSERVERS, make_observer
+from mwmr_control.validation import ConfigError, require_choice
+
+MAX_GAP_S = 1.0  # a longer gap between odometry samples restarts the observer
+
+
+class ObserverNode(Node):
+    """Thin adapter around :mod:`mwmr_control.observers`."""
+
+    def __init__(self) -> None:
+        super().__init__("observer_node")
+        self.declare_parameter("observer", "avpsmo", ParameterDescriptor(
+            description="avpsmo (paper), dpsmo, smdo, atsmdo, neso or none", read_only=True))
+        self.declare_parameter("lockstep", False, ParameterDescriptor(
+            description="lockstep simulation: wait for the command of the previous sample", read_only=True))
+        self.declare_parameter("wheel_joint_names", list(DEFAULT_WHEEL_JOINTS), ParameterDescriptor(
+            description="wheel joint names FL, FR, RL, RR to pick from the JointState", read_only=True))
+        self.declare_parameter("odom_best_effort", False, ParameterDescriptor(
+            description="subscribe to odom best-effort", read_only=True))
+        self.declare_parameter("wheel_timeout_s", 0.5, ParameterDescriptor(
+            description="wheel speeds older than this [s] are reported stale (real-time mode)"))
+        self.name_ = require_choice("observer", self.get_parameter("observer").value, OBSERVERS)
+        self.robot_section = ConfigSection(self, "robot.", MecanumParams, MecanumParams(), info.ROBOT)
+        config_type = OBSERVERS[self.name_][1]
+        self.section = ConfigSection(self, f"{self.name_}.", config_type, config_type(), info.OBSERVERS[self.name_])
+        self.wheel_joints = list(self.get_parameter("wheel_joint_names").value)
+        if len(self.wheel_joints) != 4:
+            raise ConfigError(f"wheel_joint_names = {self.wheel_joints!r} is invalid: allowed 4 names")
+        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self.observer = make_observer(self.name_, self.robot_section.build(), self.section.build())
+        install_validator(self, [self.section], self._reconfigure)
+        qos = contract_qos(self.lockstep)
+        self.create_subscription(Odometry, "odom", self._on_odom,
+                                 sensor_qos(bool(self.get_parameter("odom_best_effort").value), self.lockstep))
+        self.create_subscription(JointState, "wheel_commands", self._on_wheels, qos)
+        self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos)
+        self._wheels = np.zeros(4)
+        self._wheel_stamp: int | None = None
+        self._wheel_received = None
+        self._commands: dict[int, np.ndarray] = {}
+        self._pending: dict[int, np.ndarray] = {}
+        self._last_stamp: int | None = None
+        self.get_logger().info(f"observer_node up: {self.name_}, {'lockstep' if self.lockstep else 'real-time'}")
+
+    def _reconfigure(self) -> None:
+        """Apply new gains; the adaptive gains and internal states restart."""
+        self.observer = make_observer(self.name_, self.robot_section.build(), self.section.build())
+        self._last_stamp = None
+        self.get_logger().info("parameters changed: observer restarted")
+
+    def _on_wheels(self, msg: JointState) -> None:
+        try:
+            stamp, wheels = joint_state_to_wheels(msg, self.wheel_joints)
+        except JointOrderError as exc:
+            self.get_logger().error(f"ignoring wheel speeds: {exc}", throttle_duration_sec=5.0)
+            return
+        if not np.all(np.isfinite(wheels)):
+            self.get_logger().warn("ignoring non-finite wheel speeds", throttle_duration_sec=5.0)
+            return
+        self._wheels, self._wheel_stamp = wheels, stamp
+        self._wheel_received = self.get_clock().now()
+        if self.lockstep:
+            self._commands[stamp] = wheels
+            self._drain()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        stamp, pose, _ = odometry_to_arrays(msg)
+        if not np.all(np.isfinite(pose)):
+            self.get_logger().error("ignoring non-finite odometry", throttle_duration_sec=5.0)
+            return
+        if self.lockstep:
+            self._pending[stamp] = pose
+            self._drain()
+        else:
+            self._process(stamp, pose, self._wheels)
+
+    def _drain(self) -> None:
+        """Lockstep: process buffered odometry in stamp order once its input command is known."""
+        while self._pending:
+            stamp = min(self._pending)
+            if self._last_stamp is None:
+                wheels = np.zeros(4)
+            elif self._last_stamp in self._commands:
+                wheels = self._commands[self._last_stamp]
+            else:
+                return
+            pose = self._pending.pop(stamp)
+            for old in [s for s in self._commands if self._last_stamp is not None and s < self._last_stamp]:
+                del self._commands[old]
+            self._process(stamp, pose, wheels)
+
+    def _process(self, stamp: int, pose: np.ndarray, wheels: np.ndarray) -> None:
+        if self._last_stamp is None:
+            dt = None
+        else:
+            dt = (stamp - self._last_stamp) / NS_PER_S
+        if dt is not None and (dt <= 0.0 or dt > MAX_GAP_S):
+            self.get_logger().warn(f"odometry gap of {dt:.3f} s: restarting the observer")
+            self.observer.reset()
+            dt = None
+        if dt is None:
+            estimate = self.observer.update(pose, wheels, 0.0) if not self.observer.initialised else np.zeros(3)
+        else:
+            estimate = self.observer.update(pose, wheels, dt)
+        self._last_stamp = stamp
+        if not np.all(np.isfinite(estimate)):
+            self.get_logger().error("observer diverged (non-finite estimate): restarting it")
+            self.observer.reset()
+            return
+        self.estimate_pub.publish(make_twist_stamped(stamp, estimate))
+        self._publish_diagnostics(stamp, estimate)
+
+    def _publish_diagnostics(self, stamp: int, estimate: np.ndarray) -> None:
+        level, message = DiagnosticStatus.OK, f"{self.name_} estimating"
+        values = [KeyValue(key="stamp_ns", value=str(stamp)),
+                  KeyValue(key="estimate_norm", value=f"{math.sqrt(float(estimate @ estimate)):.6g}"),
+                  KeyValue(key="sliding_variable", value=" ".join(f"{v:.6g}" for v in self.observer.sliding_variable))]
+        if self._wheel_received is not None and not self.lockstep:
+            age = (self.get_clock().now() - self._wheel_received).nanoseconds / NS_PER_S
+            values.append(KeyValue(key="wheel_input_age_s", value=f"{age:.4f}"))
+            if age > self.get_parameter("wheel_timeout_s").value:
+                level, message = DiagnosticStatus.WARN, "wheel-speed input is stale"
+        for key, gains in self.observer.gains().items():
+            values.append(KeyValue(key=key, value=" ".join(f"{g:.6g}" for g in gains)))
+        status = DiagnosticStatus(level=level, name="mwmr/observer", message=message, hardware_id="mwmr")
+        status.values = values
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self.diag_pub.publish(array)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("observer_node", ObserverNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

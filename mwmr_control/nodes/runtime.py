@@ -1,0 +1,56 @@
+"""Process entry helpers: start a node, spin it, and exit cleanly on Ctrl-C, SIGTERM or shutdown."""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from mwmr_control.validation import ConfigError
+
+
+def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """Create the node with ``factory`` and spin until shutdown; return the exit code.
+
+    A configuration error is one line on stderr and exit code 2; Ctrl-C,
+    SIGTERM (rclpy's signal handlers shut the context down) and an external
+    shutdown end with code 0 and no traceback.
+    """
+    rclpy.init(args=sys.argv if argv is None else argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        print(f"{name}: refusing to start: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        exit_code = getattr(node, "exit_code", None)
+        if exit_code is not None:
+            code = exit_code
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - the context may already be gone
+                pass
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code
+
+
+def steady_timer(node: Node, period_s: float, callback: Callable[[], None]):
+    """A wall-clock (steady) timer: it fires even when the node uses sim time and /clock is paused."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def request_shutdown(node: Node, code: int = 0) -> None:
+    """Ask the spin loop to end (used by the plant when its run is over)."""
+    node.exit_code = code  # type: ignore[attr-defined]
+    rclpy.try_shutdown()

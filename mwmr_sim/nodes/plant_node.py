@@ -1,0 +1,172 @@
+"""``plant_node``: the simulated Mecanum base as a ROS 2 node.
+
+Publishes ``odom`` (nav_msgs/Odometry: pose of ``base_link`` in ``odom``,
+twist in ``base_link``), ``sim/disturbance`` (the true lumped disturbance,
+TwistStamped in ``base_link``) and, in lockstep mode, ``/clock``. Subscribes
+``wheel_commands`` (sensor_msgs/JointState, velocities by joint name).
+
+Lockstep: publishes ``t_k``, waits for the wheel command stamped ``t_k``,
+integrates to ``t_{k+1}``; it starts once its odometry has the expected
+number of matched subscribers and a command publisher is matched, and exits
+after ``duration_s``. Real-time: integrates on a wall timer holding the last
+command; a command older than ``command_timeout_s`` is replaced by zeros.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
+
+from mwmr_control.nodes import parameter_info as info
+from mwmr_control.nodes.conversions import (
+    DEFAULT_WHEEL_JOINTS,
+    NS_PER_S,
+    JointOrderError,
+    contract_qos,
+    joint_state_to_wheels,
+    make_odometry,
+    make_twist_stamped,
+    ns_to_stamp,
+)
+from mwmr_control.nodes.params import ConfigSection
+from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
+from mwmr_sim.plant import MecanumPlant, PlantConfig
+from mwmr_sim.scenario import load_scenario
+
+
+class PlantNode(Node):
+    """Wraps :class:`mwmr_sim.plant.MecanumPlant`."""
+
+    def __init__(self) -> None:
+        super().__init__("plant_node")
+        self.declare_parameter("scenario", "rectangle", ParameterDescriptor(
+            description="scenario name or YAML path: robot, start pose, disturbance, plant options", read_only=True))
+        self.declare_parameter("run_index", 1, ParameterDescriptor(
+            description="Monte Carlo run n_e", read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter("lockstep", True, ParameterDescriptor(
+            description="wait for each command (deterministic); false: wall-clock timer", read_only=True))
+        self.declare_parameter("duration_s", 0.0, ParameterDescriptor(
+            description="simulated time [s] before exiting; 0 = the scenario's (real-time mode: run forever)",
+            read_only=True, floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
+        self.declare_parameter("expected_odom_subscribers", 2, ParameterDescriptor(
+            description="lockstep start condition: matched odom subscribers (observer + mpc [+ recorder])",
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
+        self.declare_parameter("wait_for_start_signal", False, ParameterDescriptor(
+            description="lockstep: also wait for a message on /sim/start (sent by mwmr sim after discovery)",
+            read_only=True))
+        self.declare_parameter("command_timeout_s", 0.5, ParameterDescriptor(
+            description="real-time mode: a command older than this [s] is replaced by zero speeds",
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
+        self.declare_parameter("wheel_joint_names", list(DEFAULT_WHEEL_JOINTS), ParameterDescriptor(
+            description="wheel joint names FL, FR, RL, RR", read_only=True))
+        scenario = load_scenario(str(self.get_parameter("scenario").value), int(self.get_parameter("run_index").value))
+        self.plant_section = ConfigSection(self, "plant.", PlantConfig, scenario.plant, info.PLANT)
+        self.scenario = scenario
+        self.sample_time_s = scenario.sample_time_s
+        self._step_ns = int(round(self.sample_time_s * NS_PER_S))
+        duration = float(self.get_parameter("duration_s").value) or scenario.duration_s
+        self.total_steps = int(round(duration / self.sample_time_s))
+        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self.plant = MecanumPlant(scenario.robot, self.plant_section.build(), scenario.disturbance,
+                                  scenario.initial_pose)
+        self.wheel_joints = list(self.get_parameter("wheel_joint_names").value)
+        qos = contract_qos(self.lockstep)
+        self.odom_pub = self.create_publisher(Odometry, "odom", qos)
+        self.disturbance_pub = self.create_publisher(TwistStamped, "sim/disturbance", qos)
+        self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
+        self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos)
+        self._start_signal = not bool(self.get_parameter("wait_for_start_signal").value)
+        if not self._start_signal:
+            self.create_subscription(Empty, "/sim/start", self._on_start, qos)
+        self.k = 0
+        self._command = np.zeros(4)
+        self._command_received_ns: int | None = None
+        self._started = False
+        if self.lockstep:
+            self._start_timer = steady_timer(self, 0.02, self._wait_for_peers)
+        else:
+            self.create_timer(self.sample_time_s, self._on_realtime_tick)
+        self.get_logger().info(
+            f"plant_node up: scenario {scenario.name} run {scenario.run_index}, "
+            f"{'lockstep' if self.lockstep else 'real-time'}, {self.total_steps} steps of {self.sample_time_s} s")
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.k * self._step_ns
+
+    # ---------------------------------------------------------------- lockstep
+    def _on_start(self, msg: Empty) -> None:
+        self._start_signal = True
+
+    def _wait_for_peers(self) -> None:
+        """Explicit discovery wait: start only when the loop's peers are matched."""
+        expected = int(self.get_parameter("expected_odom_subscribers").value)
+        if self.odom_pub.get_subscription_count() < expected or self.command_sub.get_publisher_count() < 1:
+            return
+        if not self._start_signal:
+            return
+        self._start_timer.cancel()
+        self._started = True
+        self.get_logger().info("peers matched: starting the lockstep run")
+        self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        stamp = self.stamp_ns
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=ns_to_stamp(stamp)))
+        meas = self.plant.measure()
+        self.odom_pub.publish(make_odometry(stamp, meas.pose, meas.twist_body))
+        self.disturbance_pub.publish(make_twist_stamped(stamp, meas.disturbance_body))
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            stamp, wheels = joint_state_to_wheels(msg, self.wheel_joints)
+        except JointOrderError as exc:
+            self.get_logger().error(f"ignoring command: {exc}", throttle_duration_sec=5.0)
+            return
+        if not np.all(np.isfinite(wheels)):
+            self.get_logger().error("ignoring a non-finite wheel command", throttle_duration_sec=5.0)
+            return
+        if not self.lockstep:
+            self._command = wheels
+            self._command_received_ns = self.get_clock().now().nanoseconds
+            return
+        if not self._started or stamp != self.stamp_ns:
+            return  # a stale or duplicate answer (transient-local history)
+        self.plant.step(wheels, self.sample_time_s)
+        self.k += 1
+        if self.k >= self.total_steps:
+            self.get_logger().info(f"run complete: {self.k} steps, t = {self.k * self.sample_time_s:.1f} s")
+            request_shutdown(self, 0)
+            return
+        self._publish_sample()
+
+    # --------------------------------------------------------------- real time
+    def _on_realtime_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        timeout_ns = float(self.get_parameter("command_timeout_s").value) * NS_PER_S
+        if self._command_received_ns is None or now - self._command_received_ns > timeout_ns:
+            self._command = np.zeros(4)
+        meas = self.plant.measure()
+        self.odom_pub.publish(make_odometry(now, meas.pose, meas.twist_body))
+        self.disturbance_pub.publish(make_twist_stamped(now, meas.disturbance_body))
+        self.plant.step(self._command, self.sample_time_s)
+        self.k += 1
+        duration = float(self.get_parameter("duration_s").value)
+        if duration > 0.0 and self.k >= self.total_steps:
+            request_shutdown(self, 0)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("plant_node", PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

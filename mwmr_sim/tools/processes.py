@@ -1,0 +1,101 @@
+"""Child processes for the ROS tools: private DDS domain, logs to files, no orphans."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child before exec
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
+    os.setpgrp()  # Ctrl-C in the terminal reaches the tool, which stops the children in order
+
+
+def private_ros_env(domain_id: int | None = None) -> dict[str, str]:
+    """Environment for a simulation that cannot reach a real robot on the network.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` keeps discovery on this machine
+    and a private ``ROS_DOMAIN_ID`` (from the process id unless given) keeps
+    it apart from other runs on this machine.
+    """
+    env = dict(os.environ)
+    if domain_id is None:
+        domain_id = int(env.get("ROS_DOMAIN_ID", "")) if env.get("ROS_DOMAIN_ID", "").isdigit() else \
+            100 + os.getpid() % 100
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@dataclass
+class Child:
+    """A node process and its log file."""
+
+    name: str
+    process: subprocess.Popen
+    log_path: Path
+    log: IO = field(repr=False)
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+
+def start_child(name: str, argv: list[str], env: dict[str, str], log_dir: Path) -> Child:
+    """Start ``argv`` with its stdout and stderr in ``log_dir/<name>.log``."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log_path = log_dir / f"{name}.log"
+    log = open(log_path, "w")
+    process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                               preexec_fn=_die_with_parent)
+    return Child(name, process, log_path, log)
+
+
+def node_command(module: str, params_files: list[Path], extra: list[str] = ()) -> list[str]:
+    """``python -m <module> --ros-args --params-file ...`` with this interpreter."""
+    argv = [sys.executable, "-m", module, "--ros-args"]
+    for path in params_files:
+        argv += ["--params-file", str(path)]
+    return argv + list(extra)
+
+
+def stop_children(children: list[Child], timeout_s: float = 10.0) -> None:
+    """SIGINT every live child, then SIGTERM, then SIGKILL; close the logs."""
+    for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        live = [c for c in children if c.alive()]
+        if not live:
+            break
+        for child in live:
+            try:
+                child.process.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline and any(c.alive() for c in live):
+            time.sleep(0.05)
+    for child in children:
+        try:
+            child.process.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            pass
+        child.log.close()
