@@ -96,6 +96,7 @@ def make_report(path: Path, out: Path, scenario_name: str | None = None, rerun: 
     result: dict[str, Any] = {
         "log": str(path),
         "log_state": contents.describe(),
+        "log_complete": contents.complete,
         "scenario": scenario.name,
         "controllers": [controller],
         "runs": 1,
@@ -149,6 +150,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"metrics: {out / 'metrics.json'}\nCSV:     {out / 'csv'}")
     if result.get("figures"):
         print(f"figures: {out / 'figures'}")
+    if not result["log_complete"]:
+        print(f"mwmr report: {args.file}: {result['log_state']}; the report covers the readable part",
+              file=sys.stderr)
+        return 1
     return 0
 
 
