@@ -95,7 +95,7 @@ class ReplayNode(Node):
              if (not include or m.topic in include) and m.topic not in exclude
              and m.log_time_ns >= start_ns and (end_ns is None or m.log_time_ns <= end_ns)),
             key=lambda m: m.log_time_ns)
-        self.publishers: dict[str, Any] = {}
+        self._topic_publishers: dict[str, Any] = {}
         qos_text = self._channel_qos(path)
         for topic in {m.topic for m in self.messages}:
             type_name = contents.channels[topic]
@@ -104,9 +104,9 @@ class ReplayNode(Node):
             except (ImportError, AttributeError, ValueError):
                 self.get_logger().warn(f"skipping {topic}: message type {type_name} is not installed")
                 continue
-            self.publishers[topic] = self.create_publisher(msg_type, remap.get(topic, topic),
+            self._topic_publishers[topic] = self.create_publisher(msg_type, remap.get(topic, topic),
                                                            qos_from_metadata(qos_text.get(topic, "")))
-        self.messages = [m for m in self.messages if m.topic in self.publishers]
+        self.messages = [m for m in self.messages if m.topic in self._topic_publishers]
         self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.get_parameter("clock").value else None
         self.rate = rate
         self.loop = bool(self.get_parameter("loop").value)
@@ -114,7 +114,7 @@ class ReplayNode(Node):
         self._wait_s = float(self.get_parameter("wait_for_subscribers_s").value)
         self._created = time.monotonic()
         self._timer = steady_timer(self, 0.01, self._play)
-        self.get_logger().info(f"replaying {len(self.messages)} messages on {len(self.publishers)} topics "
+        self.get_logger().info(f"replaying {len(self.messages)} messages on {len(self._topic_publishers)} topics "
                                f"from {path} at {rate:g}x")
 
     @staticmethod
@@ -131,7 +131,7 @@ class ReplayNode(Node):
     def _play(self) -> None:
         """Runs once: plays the whole log (looping if asked), then ends the process."""
         if self._wait_s > 0 and time.monotonic() - self._created < self._wait_s:
-            if any(p.get_subscription_count() == 0 for p in self.publishers.values()):
+            if any(p.get_subscription_count() == 0 for p in self._topic_publishers.values()):
                 return
         self._timer.cancel()
         while True:
@@ -155,7 +155,7 @@ class ReplayNode(Node):
             if self.clock_pub is not None and m.log_time_ns != last_clock:
                 self.clock_pub.publish(Clock(clock=ns_to_stamp(m.log_time_ns)))
                 last_clock = m.log_time_ns
-            self.publishers[m.topic].publish(m.data)
+            self._topic_publishers[m.topic].publish(m.data)
             self.published += 1
 
 

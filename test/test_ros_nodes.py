@@ -1,0 +1,209 @@
+"""Each node alone, as a real process, against scripted peers over real DDS."""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from conftest import next_domain_id
+
+pytest.importorskip("rclpy")
+
+from mwmr_control.model import coupling_residual  # noqa: E402
+from mwmr_control.nodes.conversions import (  # noqa: E402
+    DEFAULT_WHEEL_JOINTS,
+    contract_qos,
+    joint_state_to_wheels,
+    make_joint_state,
+    make_odometry,
+    make_reference_trajectory,
+    make_twist_stamped,
+)
+from mwmr_sim.scenario import load_scenario  # noqa: E402
+
+
+class ScriptedPeers:
+    """Plays plant, reference and observer for a lone mpc_node (real-time mode)."""
+
+    def __init__(self, probe):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import TwistStamped
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        qos = contract_qos(False)
+        node = probe.node
+        self.probe = probe
+        self.odom_pub = node.create_publisher(Odometry, "odom", qos)
+        self.ref_pub = node.create_publisher(MultiDOFJointTrajectory, "reference/trajectory", qos)
+        self.est_pub = node.create_publisher(TwistStamped, "disturbance_estimate", qos)
+        self.commands: list[tuple[float, np.ndarray]] = []
+        self.diagnostics: list[dict] = []
+        node.create_subscription(JointState, "wheel_commands", self._on_command, qos)
+        node.create_subscription(DiagnosticArray, "diagnostics", self._on_diag, qos)
+        self.reference = load_scenario("rectangle").reference
+        self.send_odom = True
+        self.send_estimate = True
+        self.nan_odom = False
+        self.t = 0.0
+        node.create_timer(0.1, self._tick)
+
+    def _on_command(self, msg):
+        _, wheels = joint_state_to_wheels(msg, DEFAULT_WHEEL_JOINTS)
+        self.commands.append((time.monotonic(), wheels))
+
+    def _on_diag(self, msg):
+        for status in msg.status:
+            self.diagnostics.append({"name": status.name, "message": status.message,
+                                     **{kv.key: kv.value for kv in status.values}})
+
+    def matched(self) -> bool:
+        return (self.odom_pub.get_subscription_count() >= 1 and self.ref_pub.get_subscription_count() >= 1
+                and self.est_pub.get_subscription_count() >= 1)
+
+    def _tick(self):
+        now_ns = self.probe.node.get_clock().now().nanoseconds
+        horizon = self.reference.horizon(self.t, 10, 0.1)
+        self.ref_pub.publish(make_reference_trajectory(now_ns, horizon, 0.1))
+        if self.send_estimate:
+            self.est_pub.publish(make_twist_stamped(now_ns, np.array([0.05, -0.02, 0.01])))
+        if self.send_odom:
+            pose = horizon[0, :3] + np.array([0.05, -0.03, 0.01])
+            if self.nan_odom:
+                pose = np.array([math.nan, 0.0, 0.0])
+            self.odom_pub.publish(make_odometry(now_ns, pose, np.zeros(3)))
+            self.last_odom = time.monotonic()
+        self.t += 0.1
+
+
+def test_mpc_node_answers_with_bounded_commands_and_stops_when_odometry_stops(node_processes, probe_factory):
+    domain = next_domain_id()
+    mpc = node_processes("mwmr_control.nodes.mpc_node", "-p", "odom_timeout_s:=0.5", domain_id=domain)
+    probe = probe_factory(domain)
+    peers = ScriptedPeers(probe)
+    assert probe.spin_until(peers.matched, 30.0), mpc.output()
+    assert probe.spin_until(lambda: len(peers.commands) >= 15, 20.0), mpc.output()
+    commands = np.array([c for _, c in peers.commands])
+    assert np.all(np.isfinite(commands))
+    assert np.max(np.abs(commands)) <= 20.0 + 1e-9
+    assert np.max(np.abs(coupling_residual(commands))) <= 1e-9
+    assert np.max(np.abs(commands[-5:])) > 0.1  # really tracking, not stopped
+    assert any(d.get("compensation") == "on" for d in peers.diagnostics if d["name"] == "mwmr/mpc")
+    # Odometry stops: zero speeds within the timeout (0.5 s) plus one watchdog period (0.05 s).
+    peers.send_odom = False
+    stopped_at = peers.last_odom
+    assert probe.spin_until(
+        lambda: any(t > stopped_at and np.all(c == 0.0) for t, c in peers.commands), 5.0)
+    first_zero = min(t for t, c in peers.commands if t > stopped_at and np.all(c == 0.0))
+    assert first_zero - stopped_at <= 0.5 + 0.05 + 0.25  # 0.25 s allowance for DDS and scheduling
+    assert probe.spin_until(lambda: any("odometry is stale" in d["message"] for d in peers.diagnostics), 5.0)
+
+
+def test_mpc_node_never_publishes_non_finite_values(node_processes, probe_factory):
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.mpc_node", domain_id=domain)
+    probe = probe_factory(domain)
+    peers = ScriptedPeers(probe)
+    peers.nan_odom = True
+    assert probe.spin_until(peers.matched, 30.0)
+    assert probe.spin_until(lambda: len(peers.commands) >= 5, 20.0)
+    commands = np.array([c for _, c in peers.commands])
+    assert np.all(np.isfinite(commands)) and np.all(commands == 0.0)
+    assert probe.spin_until(lambda: any("non-finite odometry" in d["message"] for d in peers.diagnostics), 5.0)
+
+
+def test_mpc_runs_uncompensated_without_estimate_and_says_so(node_processes, probe_factory):
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.mpc_node", "-p", "estimate_timeout_s:=0.3", domain_id=domain)
+    probe = probe_factory(domain)
+    peers = ScriptedPeers(probe)
+    peers.send_estimate = False
+    assert probe.spin_until(peers.matched, 30.0)
+    assert probe.spin_until(lambda: len(peers.diagnostics) >= 5, 20.0)
+    mpc_diags = [d for d in peers.diagnostics if d["name"] == "mwmr/mpc" and "compensation" in d]
+    assert mpc_diags and all(d["compensation"] == "off" for d in mpc_diags)
+    assert any("WITHOUT compensation" in d["message"] for d in mpc_diags)
+
+
+def test_invalid_parameter_file_refuses_to_start_naming_the_parameter(tmp_path, node_processes):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mpc_node:\n  ros__parameters:\n    mpc:\n      control_horizon: 9\n")
+    proc = node_processes("mwmr_control.nodes.mpc_node", "--params-file", str(bad), domain_id=next_domain_id())
+    assert proc.process.wait(timeout=60) == 2
+    out = proc.output()
+    assert "control_horizon = 9 is invalid: allowed an integer in [1, 5]" in out
+    assert "Traceback" not in out
+
+
+def test_live_parameter_changes_are_validated(node_processes, probe_factory):
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.mpc_node", domain_id=domain)
+    probe = probe_factory(domain)
+    client = probe.node.create_client(SetParameters, "/mpc_node/set_parameters")
+    assert probe.spin_until(client.service_is_ready, 30.0)
+
+    def set_double(name, value):
+        request = SetParameters.Request(parameters=[ParameterMsg(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+        future = client.call_async(request)
+        assert probe.spin_until(future.done, 10.0)
+        return future.result().results[0]
+
+    nan = set_double("limits.max_wheel_speed_rad_s", float("nan"))
+    assert not nan.successful and "max_wheel_speed_rad_s" in nan.reason
+    negative = set_double("limits.max_wheel_acceleration_rad_s2", -1.0)
+    assert not negative.successful
+    read_only = set_double("mpc.sample_time_s", 0.2)
+    assert not read_only.successful
+    ok = set_double("limits.max_wheel_speed_rad_s", 12.5)
+    assert ok.successful, ok.reason
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_nodes_exit_cleanly_on_signals(node_processes, probe_factory, sig):
+    domain = next_domain_id()
+    procs = [node_processes(m, domain_id=domain) for m in
+             ("mwmr_control.nodes.mpc_node", "mwmr_control.nodes.observer_node", "mwmr_control.nodes.reference_node")]
+    probe = probe_factory(domain)
+    names = {"mpc_node", "observer_node", "reference_node"}
+    assert probe.spin_until(lambda: names <= set(probe.node.get_node_names()), 30.0)
+    for proc in procs:
+        code = proc.stop(sig)
+        assert code == 0, proc.output()
+        assert "Traceback" not in proc.output()
+
+
+def test_observer_node_estimates_a_constant_disturbance(node_processes, probe_factory):
+    """Scripted plant: the pose drifts by a known body-frame disturbance while the wheels stand still."""
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.observer_node", "-p", "observer:=neso", domain_id=domain)
+    probe = probe_factory(domain)
+    qos = contract_qos(False)
+    odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
+    wheel_pub = probe.node.create_publisher(JointState, "wheel_commands", qos)
+    estimates = []
+    probe.node.create_subscription(TwistStamped, "disturbance_estimate",
+                                   lambda m: estimates.append([m.twist.linear.x, m.twist.linear.y,
+                                                               m.twist.angular.z]), qos)
+    assert probe.spin_until(lambda: odom_pub.get_subscription_count() and wheel_pub.get_subscription_count(), 30.0)
+    f = np.array([0.04, -0.02, 0.0])
+    for k in range(40):
+        stamp = (k + 1) * 100_000_000
+        wheel_pub.publish(make_joint_state(stamp, DEFAULT_WHEEL_JOINTS, velocity=np.zeros(4)))
+        odom_pub.publish(make_odometry(stamp, k * 0.1 * f, np.zeros(3)))
+        probe.spin_for(0.01)
+    assert probe.spin_until(lambda: len(estimates) >= 40, 10.0)
+    np.testing.assert_allclose(estimates[-1], f, atol=1e-9)
