@@ -21,7 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 SEPARATOR = "=" * 80
@@ -273,17 +275,22 @@ def open_log(path: Path) -> LogContents:
         messages, channels, definitions, metadata = [], {}, {}, {}
         complete = False
         problem = "no summary or index; truncated?"
+        schemas: dict[int, Any] = {}
+        channel_records: dict[int, Any] = {}
         try:
-            reader = NonSeekingReader(io.BytesIO(raw), validate_crcs=True)
-            for schema, channel, message in reader.iter_messages():
-                _collect(schema, channel, message, messages, channels, definitions)
+            # Record by record: every complete chunk before the damage is read.
+            for record in StreamReader(io.BytesIO(raw), skip_magic=False, validate_crcs=True).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channel_records[record.id] = record
+                elif isinstance(record, Message) and record.channel_id in channel_records:
+                    channel = channel_records[record.channel_id]
+                    _collect(schemas.get(channel.schema_id), channel, record, messages, channels, definitions)
+                elif isinstance(record, Metadata):
+                    metadata[record.name] = dict(record.metadata)
         except Exception as exc:  # noqa: BLE001 - keep what was read before the damage
-            problem = f"stopped at damaged data: {type(exc).__name__}: {exc}"
-        try:
-            for record in NonSeekingReader(io.BytesIO(raw)).iter_metadata():
-                metadata[record.name] = dict(record.metadata)
-        except Exception:  # noqa: BLE001
-            pass
+            problem = f"truncated or damaged after {len(messages)} messages ({type(exc).__name__})"
     return LogContents(messages, channels, definitions, metadata, complete, problem)
 
 

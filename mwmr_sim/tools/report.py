@@ -89,7 +89,10 @@ def make_report(path: Path, out: Path, scenario_name: str | None = None, rerun: 
     """Analyse one log; returns metrics.json's content."""
     contents = open_log(path)
     scenario, controller, run_index = scenario_of(contents, scenario_name)
-    log = run_log_from_contents(contents, controller, scenario.name, run_index)
+    try:
+        log = run_log_from_contents(contents, controller, scenario.name, run_index)
+    except ValueError as exc:
+        raise LogError(f"{path}: {contents.describe()}; cannot analyse it: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
     metrics = run_metrics(log, scenario)
     write_run_csv(log, out / "csv" / f"{controller}_run{run_index:02d}.csv")
