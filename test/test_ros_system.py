@@ -189,12 +189,15 @@ def test_record_replay_round_trip_keeps_payloads_and_order(sim_run, tmp_path, no
     first = open_log(out / "run.mcap")
     expected = {t: [m.data for m in first.messages if m.topic == t] for t in topics}
 
-    def recorded_enough():
-        import re
-        return len(re.findall(r"recording /", recorder.output())) >= len(topics)
+    def recorded_everything() -> bool:
+        # The recorder closes a chunk every 0.5 s: read the growing file until every message is in.
+        try:
+            partial = open_log(second)
+        except Exception:  # noqa: BLE001 - not created yet
+            return False
+        return all(sum(1 for m in partial.messages if m.topic == t) >= len(expected[t]) for t in topics)
 
-    assert probe.spin_until(recorded_enough, 20.0), recorder.output()
-    probe.spin_for(1.0)  # drain DDS queues; counts are checked exactly below
+    assert probe.spin_until(recorded_everything, 60.0), recorder.output()
     assert recorder.stop() == 0
     again = open_log(second)
     assert again.complete
