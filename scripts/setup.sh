@@ -15,7 +15,7 @@ if [ ! -x .venv/bin/python ]; then
   "$python" -m venv .venv
 fi
 # Reinstall when the package metadata changed since the last install.
-if [ ! -f "$stamp" ] || [ setup.py -nt "$stamp" ] || [ package.xml -nt "$stamp" ]; then
+if [ ! -f "$stamp" ] || [ ! -x .venv/bin/mwmr ] || [ setup.py -nt "$stamp" ] || [ package.xml -nt "$stamp" ]; then
   echo "[setup] installing mwmr_control[$extras] into .venv (first run downloads ROS 2 wheels)"
   .venv/bin/python -m pip install --quiet --upgrade pip setuptools wheel
   .venv/bin/python -m pip install --quiet -e ".[$extras]"

@@ -86,16 +86,23 @@ def test_installed_mpc_node_runs_as_ros2_run_would(colcon_install, probe_factory
 
 
 def test_pip_installs_executables_config_and_marker(tmp_path):
-    prefix = tmp_path / "prefix"
-    result = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
-                             "--prefix", str(prefix), str(REPO)], capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr
+    """Build the wheel and pip-install it into a fresh venv (never touching the running one)."""
+    wheels = tmp_path / "wheels"
+    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w",
+                            str(wheels), str(REPO)], capture_output=True, text=True, timeout=600)
+    assert built.returncode == 0, built.stderr
+    wheel = next(wheels.glob("mwmr_control-*.whl"))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    installed = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--no-deps", "--no-index",
+                                str(wheel)], capture_output=True, text=True, timeout=600)
+    assert installed.returncode == 0, installed.stderr
     for name in (*NODES, "mwmr"):
-        assert (prefix / "bin" / name).exists(), name
-    share = prefix / "share" / "mwmr_control"
+        assert (venv / "bin" / name).exists(), name
+    share = venv / "share" / "mwmr_control"
     assert (share / "config" / "mpc_node.yaml").exists()
     assert (share / "config" / "scenarios" / "s_shape.yaml").exists()
-    assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "mwmr_control").exists()
+    assert (venv / "share" / "ament_index" / "resource_index" / "packages" / "mwmr_control").exists()
 
 
 def test_console_scripts_and_launch_file_name_the_same_nodes_and_files():
