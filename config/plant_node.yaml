@@ -8,7 +8,7 @@ plant_node:
     duration_s: 0.0
     expected_odom_subscribers: 2
     plant:
-      rk4_substeps: 4
+      rk4_substeps: 2
       wheel_radius_scale: 1.0
       half_length_scale: 1.0
       half_width_scale: 1.0

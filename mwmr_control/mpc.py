@@ -222,6 +222,7 @@ class ModelPredictiveController:
         self._a_dense[: self._n_var] = self._e_bar
         self._a_dense[self._n_var : 2 * self._n_var] = np.eye(self._n_var)
         self._diag = np.diag_indices(self._n_var)
+        self._t_jr_minv = config.sample_time_s * self.dynamics.jr_minv
         self._g22_base = np.eye(3) - config.sample_time_s * self.dynamics.damping
         self._solver: osqp.OSQP | None = None
         self.previous_torque = np.zeros(INPUT_SIZE)
@@ -291,17 +292,22 @@ class ModelPredictiveController:
         coulomb = self.params.static_friction_n_m > 0.0 and wheel_speeds is not None
         # G_j = [[I, T G22], [0, G22]] (semi-implicit) with G22 = I - T (phi_dot S + D_theta C)
         # and H_j = [[T H2], [H2]] with H2 = T D(phi) J_r M^-1 (see NominalDynamics.discrete).
+        # Linearisation points: the measured state for j = 0, the reference for j >= 1.
+        phis = np.concatenate([[state[2]], reference[1:np_, 2]])
+        phi_dots = np.concatenate([[state[5]], reference[1:np_, 5]])
+        g22s = self._g22_base[None] - (t * phi_dots)[:, None, None] * dyn.skew[None]
+        c, s = np.cos(phis), np.sin(phis)
+        jm = self._t_jr_minv  # T J_r M^-1, (3, 4)
+        h2s = np.empty((np_, 3, INPUT_SIZE))
+        h2s[:, 0] = c[:, None] * jm[0] - s[:, None] * jm[1]
+        h2s[:, 1] = s[:, None] * jm[0] + c[:, None] * jm[1]
+        h2s[:, 2] = jm[2]
+        h2u = h2s @ u_prev
         for j in range(np_):
-            if j == 0:
-                phi, phi_dot = state[2], state[5]
-            else:
-                phi, phi_dot = reference[j, 2], reference[j, 5]
-            g22 = self._g22_base - (t * phi_dot) * dyn.skew
-            c, s = np.cos(phi), np.sin(phi)
-            h2 = t * (np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ dyn.jr_minv)
-            vel_next = g22 @ vel + h2 @ u_prev
+            g22, h2 = g22s[j], h2s[j]
+            vel_next = g22 @ vel + h2u[j]
             if coulomb:
-                vel_next = vel_next + dyn.static_friction_drift(phi, wheel_speeds, t)[3:]
+                vel_next = vel_next + dyn.static_friction_drift(phis[j], wheel_speeds, t)[3:]
             sens_v_next = g22 @ sens_v
             width = INPUT_SIZE * (min(j, self._nc - 1) + 1)
             sens_v_next[:, :width].reshape(3, -1, INPUT_SIZE)[...] += h2[:, None, :]

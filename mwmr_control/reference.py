@@ -87,6 +87,10 @@ class PiecewiseTwistReference(ReferenceTrajectory):
         for seg, start in zip(self.segments[:-1], self._starts):
             self._start_poses.append(_integrate_constant_twist(self._start_poses[-1], np.array(seg.twist_body),
                                                                seg.end_s - start))
+        self._ends = np.array(ends)
+        self._starts_array = np.array(self._starts)
+        self._start_array = np.array(self._start_poses)
+        self._twists = np.array([seg.twist_body for seg in self.segments], dtype=float)
         last = self.segments[-1]
         self._end_pose = _integrate_constant_twist(self._start_poses[-1], np.array(last.twist_body),
                                                    last.end_s - self._starts[-1])
@@ -100,6 +104,31 @@ class PiecewiseTwistReference(ReferenceTrajectory):
             if time_s <= seg.end_s:
                 return i
         return len(self.segments)
+
+    def horizon(self, time_s: float, steps: int, sample_time_s: float) -> np.ndarray:
+        """Vectorised :meth:`ReferenceTrajectory.horizon` (the MPC calls it every sample)."""
+        times = np.maximum(0.0, time_s + sample_time_s * np.arange(steps + 1))
+        index = np.searchsorted(self._ends, times, side="left")  # (end_{i-1}, end_i] -> i
+        out = np.zeros((steps + 1, 6))
+        after = index >= len(self.segments)
+        out[after, :3] = self._end_pose
+        live = ~after
+        if live.any():
+            idx = index[live]
+            tau = times[live] - self._starts_array[idx]
+            pose0 = self._start_array[idx]
+            twist = self._twists[idx]
+            half = 0.5 * twist[:, 2] * tau
+            mid = pose0[:, 2] + half
+            safe = np.where(np.abs(half) > 1e-12, half, 1.0)
+            factor = tau * np.where(np.abs(half) > 1e-12, np.sin(safe) / safe, 1.0 - half * half / 6.0)
+            ic, is_ = factor * np.cos(mid), factor * np.sin(mid)
+            vx, vy, om = twist[:, 0], twist[:, 1], twist[:, 2]
+            phi = pose0[:, 2] + om * tau
+            c, s_ = np.cos(phi), np.sin(phi)
+            out[live] = np.column_stack([pose0[:, 0] + vx * ic - vy * is_, pose0[:, 1] + vx * is_ + vy * ic, phi,
+                                         c * vx - s_ * vy, s_ * vx + c * vy, om])
+        return out
 
     def state(self, time_s: float) -> np.ndarray:
         time_s = max(0.0, float(time_s))

@@ -14,7 +14,6 @@ Definitions (also in the README):
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 from typing import Any
 
@@ -97,11 +96,7 @@ def write_run_csv(log: RunLog, path: Path) -> None:
     data = np.column_stack(
         [log.time_s, log.pose, log.reference[:, :3], log.wheel_command, log.disturbance, log.estimate]
     )
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(CSV_COLUMNS)
-        for row in data:
-            writer.writerow([f"{v:.10g}" for v in row])
+    np.savetxt(path, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.10g")
 
 
 def summarize(per_run: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:

@@ -39,7 +39,7 @@ class PlantConfig:
         Seed of the noise generator.
     """
 
-    rk4_substeps: int = 4
+    rk4_substeps: int = 2
     wheel_radius_scale: float = 1.0
     half_length_scale: float = 1.0
     half_width_scale: float = 1.0

@@ -74,7 +74,7 @@ observers:
   neso: {epsilon: 0.1, g_function: linear}
 
 plant:                      # beyond the paper, all off (ours)
-  rk4_substeps: 4 
+  rk4_substeps: 2 
   wheel_radius_scale: 1.0
   half_length_scale: 1.0
   half_width_scale: 1.0
