@@ -6,8 +6,7 @@ setup:
 
 # The main job: four ROS 2 nodes in separate processes, lockstep, recorded to MCAP, then a report.
 demo: setup
-	.venv/bin/mwmr sim --scenario rectangle --record runs/demo/rectangle.mcap --out runs/demo --overwrite
-	.venv/bin/mwmr report runs/demo/rectangle.mcap --out runs/demo/report
+	.venv/bin/mwmr sim --scenario rectangle --controller avpsmo --record runs/demo/rectangle.mcap --out runs/demo --overwrite
 
 test: setup
 	.venv/bin/python -m pytest -q test

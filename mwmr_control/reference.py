@@ -20,6 +20,13 @@ from mwmr_control.model import MecanumParams, body_to_world, wheel_to_body_jacob
 from mwmr_control.validation import ConfigError, require_positive, require_vector
 
 
+#: Times this close to a segment end [s] count as at it. The velocity jumps at
+#: segment ends, and sample times computed two ways (``k * T`` or
+#: ``stamp_ns / 1e9``) differ by ~1e-14 s: without a tolerance the two would
+#: pick different segments at a corner.
+BOUNDARY_TOLERANCE_S = 1e-9
+
+
 class ReferenceTrajectory(ABC):
     """A reference state as a function of time."""
 
@@ -101,14 +108,15 @@ class PiecewiseTwistReference(ReferenceTrajectory):
 
     def _segment_index(self, time_s: float) -> int:
         for i, seg in enumerate(self.segments):
-            if time_s <= seg.end_s:
+            if time_s - BOUNDARY_TOLERANCE_S <= seg.end_s:
                 return i
         return len(self.segments)
 
     def horizon(self, time_s: float, steps: int, sample_time_s: float) -> np.ndarray:
         """Vectorised :meth:`ReferenceTrajectory.horizon` (the MPC calls it every sample)."""
         times = np.maximum(0.0, time_s + sample_time_s * np.arange(steps + 1))
-        index = np.searchsorted(self._ends, times, side="left")  # (end_{i-1}, end_i] -> i
+        # (end_{i-1}, end_i] -> i, with times within BOUNDARY_TOLERANCE_S of an end counted as at it.
+        index = np.searchsorted(self._ends, times - BOUNDARY_TOLERANCE_S, side="left")
         out = np.zeros((steps + 1, 6))
         after = index >= len(self.segments)
         out[after, :3] = self._end_pose

@@ -64,3 +64,12 @@ def test_bad_csv_gets_a_clear_error(tmp_path):
         CsvPoseReference(path)
     with pytest.raises(ConfigError, match="cannot read"):
         CsvPoseReference(tmp_path / "missing.csv")
+
+
+def test_corner_is_robust_to_how_the_sample_time_was_computed():
+    """399 * 0.1 + 0.1 and 40.0 differ by 7e-15 s; both must see the same (first) segment."""
+    ref = load_scenario("rectangle").reference
+    a = ref.horizon(399 * 0.1, 5, 0.1)
+    b = ref.horizon(39_900_000_000 / 1e9, 5, 0.1)
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    np.testing.assert_allclose(ref.state(40.0 + 1e-14)[3:], ref.state(40.0)[3:])

@@ -18,7 +18,7 @@ from mwmr_sim.batch import run_closed_loop  # noqa: E402
 from mwmr_sim.metrics import tracking_error  # noqa: E402
 from mwmr_sim.scenario import load_scenario  # noqa: E402
 
-DURATION = 20.0
+DURATION = 42.0  # past the first corner of the rectangle (t = 40 s)
 STEPS = int(DURATION / 0.1)
 TOPICS = {
     "/odom": "nav_msgs/msg/Odometry",

@@ -230,11 +230,15 @@ def run_sim(args: argparse.Namespace) -> tuple[int, dict[str, Any] | None]:
                 print(f"[mwmr sim] discovery incomplete after 60 s; missing: {', '.join(missing)}", file=sys.stderr)
                 return 1, None
         monitor.send_start()
+        run_started = time.monotonic()
         progress = None if args.quiet else _progress(duration)
         plant = next(c for c in children if c.name == "plant_node")
         last = 0.0
         while plant.alive():
-            monitor.spin_once(0.05)
+            # Poll gently: the monitor must not compete with the nodes for the CPU. The
+            # /clock subscription keeps only the newest sample (depth 1, best effort).
+            time.sleep(0.2)
+            monitor.spin_once(0.0)
             now = monitor.sim_time_s if lockstep else time.monotonic() - started
             if progress is not None and now > last:
                 progress.update(min(now, duration) - last)
@@ -251,6 +255,7 @@ def run_sim(args: argparse.Namespace) -> tuple[int, dict[str, Any] | None]:
         if plant.process.returncode != 0:
             return _died(plant, children), None
         wall = time.monotonic() - started
+        run_wall = time.monotonic() - run_started
     except KeyboardInterrupt:
         print("\n[mwmr sim] interrupted: stopping the nodes", file=sys.stderr)
         code = 130
@@ -262,7 +267,9 @@ def run_sim(args: argparse.Namespace) -> tuple[int, dict[str, Any] | None]:
 
     report = make_report(record, out / "report", None, None, plots=not args.no_plots)
     report["wall_time_s"] = wall
-    report["real_time_factor"] = duration / wall if wall > 0 else None
+    report["run_wall_time_s"] = run_wall
+    report["startup_wall_time_s"] = wall - run_wall
+    report["real_time_factor"] = duration / run_wall if run_wall > 0 else None
     (out / "metrics.json").write_text(json.dumps(report, indent=2))
     return 0, report
 
@@ -293,8 +300,8 @@ def main(argv: list[str] | None = None) -> int:
         return code or 1
     from mwmr_sim.metrics import format_table
 
-    print(f"\n[mwmr sim] done: wall time {report['wall_time_s']:.1f} s, real-time factor "
-          f"{report['real_time_factor']:.1f}x")
+    print(f"\n[mwmr sim] done: {report['startup_wall_time_s']:.1f} s start-up and discovery, "
+          f"{report['run_wall_time_s']:.1f} s run: real-time factor {report['real_time_factor']:.1f}x")
     print(format_table(report["summary"]))
     out = args.out
     print(f"\nlog:     {args.record or out / 'run.mcap'}\nmetrics: {out / 'metrics.json'}\n"
