@@ -40,7 +40,8 @@ def lockstep_factor() -> dict:
         if result.returncode != 0:
             raise RuntimeError(result.stderr)
         metrics = json.loads((Path(out) / "metrics.json").read_text())
-    return {"wall_s": metrics["wall_time_s"], "factor": metrics["real_time_factor"]}
+    return {"wall_s": metrics["wall_time_s"], "run_s": metrics["run_wall_time_s"],
+            "factor": metrics["real_time_factor"]}
 
 
 def realtime_latency_and_cpu(seconds: float = 30.0) -> dict:
@@ -98,8 +99,9 @@ def realtime_latency_and_cpu(seconds: float = 30.0) -> dict:
 def main() -> int:
     print(f"machine: {os.cpu_count()} cores")
     lock = lockstep_factor()
-    print(f"lockstep mwmr sim, 160 s rectangle: {lock['wall_s']:.1f} s wall (including start-up and discovery), "
-          f"real-time factor {lock['factor']:.1f}x (target >= 20x)")
+    print(f"lockstep mwmr sim, 160 s rectangle: {lock['run_s']:.1f} s wall for the run "
+          f"({lock['wall_s']:.1f} s with start-up and discovery), real-time factor {lock['factor']:.1f}x "
+          f"(target >= 20x)")
     rt = realtime_latency_and_cpu()
     lat = rt["latencies_ms"]
     print(f"real-time mode, {len(lat)} commands over {rt['window_s']:.0f} s: odometry publish -> wheel command "

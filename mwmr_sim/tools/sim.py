@@ -124,7 +124,10 @@ class _Monitor:
         from mwmr_control.nodes.conversions import contract_qos
         from std_msgs.msg import Empty
 
-        rclpy.init(args=[])
+        from rclpy.signals import SignalHandlerOptions
+
+        # Keep Python's Ctrl-C (KeyboardInterrupt): this tool stops its children itself.
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         self.rclpy = rclpy
         self.node = rclpy.create_node("mwmr_sim_monitor")
         self.start_pub = self.node.create_publisher(Empty, "/sim/start", contract_qos(True))
