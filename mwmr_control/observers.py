@@ -19,7 +19,7 @@ correction laws.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
@@ -27,6 +27,7 @@ import numpy as np
 from mwmr_control.model import MecanumParams, rotation, wheel_to_body_jacobian
 from mwmr_control.validation import (
     ConfigError,
+    config_from_mapping,
     require_choice,
     require_int_range,
     require_positive,
@@ -452,16 +453,7 @@ def observer_config(name: str, values: Mapping[str, Any] | None = None) -> Any:
     """
     require_choice("observer", name, OBSERVERS)
     config_type = OBSERVERS[name][1]
-    values = dict(values or {})
-    allowed = {f.name for f in fields(config_type)}
-    for key in values:
-        if key not in allowed:
-            raise ConfigError(
-                f"{name}.{key} = {values[key]!r} is invalid: unknown parameter; allowed "
-                + (", ".join(sorted(allowed)) or "none")
-            )
-    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    return config_type(**converted)
+    return config_from_mapping(config_type, values, name)
 
 
 def make_observer(name: str, params: MecanumParams, config: Any = None) -> DisturbanceObserver:

@@ -7,7 +7,8 @@ YAML value is found without reading code.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Sequence
+from dataclasses import fields
+from typing import Any, Iterable, Mapping, Sequence
 
 
 class ConfigError(ValueError):
@@ -96,3 +97,24 @@ def require_choice(name: str, value: Any, choices: Iterable[str]) -> str:
     if value not in options:
         _fail(name, value, "one of " + ", ".join(options))
     return str(value)
+
+
+def config_from_mapping(config_type: type, values: Mapping[str, Any] | None, section: str) -> Any:
+    """Build a validated config dataclass from a mapping (YAML section).
+
+    Unknown keys are an error naming the key and the allowed ones; lists
+    become tuples; a field's own error is prefixed with ``section``.
+    """
+    values = dict(values or {})
+    allowed = {f.name for f in fields(config_type)}
+    for key in values:
+        if key not in allowed:
+            raise ConfigError(
+                f"{section}.{key} = {values[key]!r} is invalid: unknown parameter; allowed "
+                + (", ".join(sorted(allowed)) or "none")
+            )
+    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    try:
+        return config_type(**converted)
+    except ConfigError as exc:
+        raise ConfigError(f"{section}.{exc}") from None

@@ -26,3 +26,8 @@ def dump_parameters(node: str, values: dict[str, Any], header: str = "") -> str:
     body = yaml.dump({node: {"ros__parameters": values}}, Dumper=_Dumper, sort_keys=False,
                      default_flow_style=False, width=120)
     return comments + body
+
+
+def ros_string_list(values: list[str]) -> str:
+    """A ``-p name:=[...]`` value for a string-array parameter (``['']`` when empty)."""
+    return "[" + ",".join(f"'{v}'" for v in values) + "]" if values else "['']"

@@ -9,7 +9,7 @@ disturbance by ``n_e * disturbance_scale_per_run``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -21,7 +21,13 @@ from mwmr_control.model import MecanumParams
 from mwmr_control.mpc import MpcConfig
 from mwmr_control.observers import OBSERVERS, observer_config
 from mwmr_control.reference import ReferenceTrajectory, reference_from_config
-from mwmr_control.validation import ConfigError, require_int_range, require_positive, require_vector
+from mwmr_control.validation import (
+    ConfigError,
+    config_from_mapping,
+    require_int_range,
+    require_positive,
+    require_vector,
+)
 from mwmr_sim.disturbance import SinusoidalDisturbance, disturbance_from_config
 from mwmr_sim.plant import PlantConfig
 
@@ -48,22 +54,6 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
             return candidate
     known = sorted({p.stem for d in scenario_dirs() if d.is_dir() for p in d.glob("*.yaml")})
     raise ConfigError(f"scenario = {str(name_or_path)!r} is invalid: allowed a YAML path or one of {', '.join(known)}")
-
-
-def dataclass_from_mapping(cls: type, values: Mapping[str, Any] | None, section: str) -> Any:
-    """Build a frozen config dataclass; unknown keys name the section and the allowed keys."""
-    values = dict(values or {})
-    allowed = {f.name for f in fields(cls)}
-    for key in values:
-        if key not in allowed:
-            raise ConfigError(
-                f"{section}.{key} = {values[key]!r} is invalid: unknown parameter; allowed {', '.join(sorted(allowed))}"
-            )
-    converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    try:
-        return cls(**converted)
-    except ConfigError as exc:
-        raise ConfigError(f"{section}.{exc}") from None
 
 
 @dataclass(frozen=True)
@@ -141,14 +131,14 @@ def scenario_from_mapping(
     run_index = require_int_range("run_index", run_index, 1, 10000)
     sample_time = require_positive("sample_time_s", source.get("sample_time_s", 0.1), upper=10.0)
     duration = require_positive("duration_s", source.get("duration_s", 160.0), upper=1e6)
-    robot = dataclass_from_mapping(MecanumParams, source.get("robot"), "robot")
+    robot = config_from_mapping(MecanumParams, source.get("robot"), "robot")
     mpc_values = dict(source.get("mpc") or {})
     mpc_values.setdefault("sample_time_s", sample_time)
-    mpc = dataclass_from_mapping(MpcConfig, mpc_values, "mpc")
+    mpc = config_from_mapping(MpcConfig, mpc_values, "mpc")
     if abs(mpc.sample_time_s - sample_time) > 1e-12:
         raise ConfigError(f"mpc.sample_time_s = {mpc.sample_time_s!r} is invalid: allowed sample_time_s = {sample_time}")
-    limits = dataclass_from_mapping(WheelLimits, source.get("limits"), "limits")
-    plant = dataclass_from_mapping(PlantConfig, source.get("plant"), "plant")
+    limits = config_from_mapping(WheelLimits, source.get("limits"), "limits")
+    plant = config_from_mapping(PlantConfig, source.get("plant"), "plant")
     observer_values = dict(source.get("observers") or {})
     for key in observer_values:
         if key not in OBSERVERS:

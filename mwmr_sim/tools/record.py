@@ -12,6 +12,8 @@ import sys
 import threading
 from pathlib import Path
 
+from mwmr_sim.ros_yaml import ros_string_list
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mwmr record", description=__doc__.split("\n\n")[0].split(": ", 1)[1],
@@ -32,9 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _list(values: list[str]) -> str:
-    return "[" + ",".join(f"'{v}'" for v in values) + "]" if values else "['']"
-
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
@@ -48,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     from mwmr_sim.nodes.recorder_node import RecorderNode
 
     ros_args = ["mwmr-record", "--ros-args", "-p", f"output:={args.out}",
-                "-p", f"topics:={_list([] if args.all else args.topics)}", "-p", f"exclude:={_list(args.exclude)}",
+                "-p", f"topics:={ros_string_list([] if args.all else args.topics)}",
+                "-p", f"exclude:={ros_string_list(args.exclude)}",
                 "-p", f"compression:={args.compression}", "-p", f"chunk_size_bytes:={int(args.chunk_size)}",
                 "-p", f"flush_period_s:={float(args.flush_period)}",
                 "-p", f"use_sim_time:={'true' if args.use_sim_time else 'false'}"]

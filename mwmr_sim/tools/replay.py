@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from mwmr_sim.ros_yaml import ros_string_list
+
 from mwmr_sim.mcap_io import LogError, open_log
 
 
@@ -32,9 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _list(values: list[str]) -> str:
-    return "[" + ",".join(f"'{v}'" for v in values) + "]" if values else "['']"
-
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
@@ -53,8 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     ros_args = ["mwmr-replay", "--ros-args",
                 "-p", f"input:={args.file}", "-p", f"rate:={float(args.rate)}",
                 "-p", f"start_offset_s:={float(args.start)}", "-p", f"end_offset_s:={float(args.end)}",
-                "-p", f"topics:={_list(args.topics)}", "-p", f"exclude:={_list(args.exclude)}",
-                "-p", f"remap:={_list(args.remap)}", "-p", f"loop:={'true' if args.loop else 'false'}",
+                "-p", f"topics:={ros_string_list(args.topics)}", "-p", f"exclude:={ros_string_list(args.exclude)}",
+                "-p", f"remap:={ros_string_list(args.remap)}", "-p", f"loop:={'true' if args.loop else 'false'}",
                 "-p", f"clock:={'true' if args.clock else 'false'}",
                 "-p", f"wait_for_subscribers_s:={float(args.wait_for_subscribers)}"]
     code = run_node("replay_node", ReplayNode, ros_args)
