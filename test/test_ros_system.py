@@ -203,3 +203,32 @@ def test_record_replay_round_trip_keeps_payloads_and_order(sim_run, tmp_path, no
     assert again.complete
     for topic in topics:
         assert [m.data for m in again.messages if m.topic == topic] == expected[topic], topic
+
+
+def test_replay_command_remaps_filters_and_cuts(sim_run, probe_factory, tmp_path):
+    """mwmr replay --topics --remap --end --rate: the right messages arrive on the renamed topic."""
+    import subprocess
+
+    from nav_msgs.msg import Odometry
+
+    from mwmr_control.nodes.conversions import contract_qos
+
+    out, _ = sim_run
+    domain = next_domain_id()
+    probe = probe_factory(domain)
+    stamps = []
+    probe.node.create_subscription(Odometry, "/replayed/odom",
+                                   lambda m: stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec),
+                                   contract_qos(True))
+    replay = subprocess.Popen(
+        [sys.executable, "-m", "mwmr_sim.tools.cli", "replay", str(out / "run.mcap"), "--rate", "20",
+         "--topics", "/odom", "--remap", "/odom:=/replayed/odom", "--end", "10.0", "--wait-for-subscribers", "30"],
+        env=dict(__import__("os").environ, ROS_DOMAIN_ID=str(domain)), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    finished = probe.spin_until(lambda: replay.poll() is not None, 120.0)
+    assert finished and replay.returncode == 0, replay.stderr
+    assert probe.spin_until(lambda: len(stamps) >= 101, 10.0)
+    probe.spin_for(0.5)
+    # Log times start at the first message; --end 10 s keeps samples 0..10 s of the lockstep log.
+    assert stamps == sorted(stamps) and len(stamps) == len(set(stamps))
+    assert 0 < len(stamps) <= STEPS and max(stamps) - min(stamps) <= 10 * 10**9
