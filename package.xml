@@ -26,6 +26,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- osqp, mcap, mcap-ros2-support, zstandard and lz4 come from PyPI (setup.py install_requires):
+       pip install -r / scripts/setup.sh, or rosdep keys python3-osqp-pip, python3-mcap-pip. -->
   <exec_depend>python3-osqp-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
 

@@ -31,6 +31,9 @@ setup(
         "osqp>=1.0",
         "PyYAML>=6",
         "mcap>=1.1",
+        "mcap-ros2-support>=0.5",  # decoding logs in mwmr report (no rclpy needed)
+        "zstandard",  # MCAP chunk compression
+        "lz4",
         "matplotlib>=3.7",
         "tqdm>=4.60",
     ],
@@ -39,8 +42,7 @@ setup(
         "ros": ["ros-jazzy-rclpy", "ros-jazzy-common-interfaces", "ros-jazzy-rmw-fastrtps-cpp"],
         "test": [
             "pytest>=7",
-            "mcap-ros2-support>=0.5",
-            "rosbags>=0.9",
+            "rosbags>=0.9",  # the independent second MCAP reader in the tests
             "colcon-core",
             "colcon-ros",
             "colcon-python-setup-py",

@@ -176,8 +176,9 @@ def test_nodes_exit_cleanly_on_signals(node_processes, probe_factory, sig):
     probe = probe_factory(domain)
     names = {"mpc_node", "observer_node", "reference_node"}
     assert probe.spin_until(lambda: names <= set(probe.node.get_node_names()), 30.0)
+    assert probe.spin_until(lambda: all(" up: " in p.output() for p in procs), 30.0)  # fully constructed
     for proc in procs:
-        code = proc.stop(sig)
+        code = proc.stop(sig, timeout=30.0)
         assert code == 0, proc.output()
         assert "Traceback" not in proc.output()
 

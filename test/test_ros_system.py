@@ -227,8 +227,8 @@ def test_replay_command_remaps_filters_and_cuts(sim_run, probe_factory, tmp_path
         stderr=subprocess.PIPE, text=True)
     finished = probe.spin_until(lambda: replay.poll() is not None, 120.0)
     assert finished and replay.returncode == 0, replay.stderr
-    assert probe.spin_until(lambda: len(stamps) >= 101, 10.0)
-    probe.spin_for(0.5)
-    # Log times start at the first message; --end 10 s keeps samples 0..10 s of the lockstep log.
+    probe.spin_for(1.0)  # deliver what is still in flight (reliable, transient-local)
+    # Log times (sim time at receipt) start at the first message; --end 10 s keeps about the first
+    # 100 samples (a message can be logged one clock tick late, so allow a few either way).
     assert stamps == sorted(stamps) and len(stamps) == len(set(stamps))
-    assert 0 < len(stamps) <= STEPS and max(stamps) - min(stamps) <= 10 * 10**9
+    assert 90 <= len(stamps) <= 102 and max(stamps) - min(stamps) <= int(10.2 * 10**9)

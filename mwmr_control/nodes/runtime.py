@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
 from typing import Callable
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from mwmr_control.validation import ConfigError
@@ -25,13 +27,19 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # Short waits: the loop notices a shutdown (signal, request_shutdown) within 0.1 s
+        # even if a wake-up of the wait set is missed.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ConfigError as exc:
         print(f"{name}: refusing to start: {exc}", file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        _exit_guard(lambda: code if getattr(node, "exit_code", None) is None else node.exit_code)
         exit_code = getattr(node, "exit_code", None)
         if exit_code is not None:
             code = exit_code
@@ -43,6 +51,23 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
         if rclpy.ok():
             rclpy.try_shutdown()
     return code
+
+
+def _exit_guard(code: Callable[[], int], grace_s: float = 10.0) -> None:
+    """End the process after ``grace_s`` if node teardown or the DDS shutdown at exit hangs.
+
+    Seen rarely under load: a node that had stopped spinning did not exit for
+    30 s. The recorder closes its file within the grace time, so nothing is lost.
+    """
+
+    def force_exit() -> None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code())
+
+    timer = threading.Timer(grace_s, force_exit)
+    timer.daemon = True
+    timer.start()
 
 
 def steady_timer(node: Node, period_s: float, callback: Callable[[], None]):
