@@ -54,14 +54,8 @@ def plot_trajectories(logs: Sequence[RunLog], path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
-def plot_tracking_errors(logs: Sequence[RunLog], path: Path, title: str) -> Path:
-    """Tracking errors per axis against time (Figs. 4, 14)."""
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    names = ("x_r - x [m]", "y_r - y [m]", "phi_r - phi [rad]")
-    for log in logs:
-        err = tracking_error(log)
-        for i, ax in enumerate(axes):
-            ax.plot(log.time_s, err[:, i], lw=1.0, color=COLORS.get(log.controller), label=_label(log.controller))
+def _finish_panels(fig: plt.Figure, axes: Sequence[plt.Axes], names: Sequence[str], title: str,
+                   path: Path) -> Path:
     for ax, name in zip(axes, names):
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
@@ -71,10 +65,19 @@ def plot_tracking_errors(logs: Sequence[RunLog], path: Path, title: str) -> Path
     return _save(fig, path)
 
 
+def plot_tracking_errors(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """Tracking errors per axis against time (Figs. 4, 14)."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for log in logs:
+        err = tracking_error(log)
+        for i, ax in enumerate(axes):
+            ax.plot(log.time_s, err[:, i], lw=1.0, color=COLORS.get(log.controller), label=_label(log.controller))
+    return _finish_panels(fig, axes, ("x_r - x [m]", "y_r - y [m]", "phi_r - phi [rad]"), title, path)
+
+
 def plot_disturbance_estimates(logs: Sequence[RunLog], path: Path, title: str) -> Path:
     """True lumped disturbance and each observer's estimate (Figs. 5, 15)."""
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    names = ("f_x [m/s]", "f_y [m/s]", "f_w [rad/s]")
     truth = logs[0]
     for i, ax in enumerate(axes):
         ax.plot(truth.time_s, truth.disturbance[:, i], "k-", lw=2.0, label="true f")
@@ -84,13 +87,7 @@ def plot_disturbance_estimates(logs: Sequence[RunLog], path: Path, title: str) -
         for i, ax in enumerate(axes):
             ax.plot(log.time_s, log.estimate[:, i], lw=1.0, color=COLORS.get(log.controller),
                     label=f"{_label(log.controller).replace('-MPC', '')} estimate")
-    for ax, name in zip(axes, names):
-        ax.set_ylabel(name)
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
-    axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-    return _save(fig, path)
+    return _finish_panels(fig, axes, ("f_x [m/s]", "f_y [m/s]", "f_w [rad/s]"), title, path)
 
 
 def plot_wheel_speeds(logs: Sequence[RunLog], path: Path, title: str) -> Path:
@@ -101,13 +98,7 @@ def plot_wheel_speeds(logs: Sequence[RunLog], path: Path, title: str) -> Path:
         for i, ax in enumerate(axes):
             ax.plot(log.time_s, log.wheel_command[:, i], lw=1.0, color=COLORS.get(log.controller),
                     label=_label(log.controller))
-    for ax, name in zip(axes, names):
-        ax.set_ylabel(f"{name} [rad/s]")
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
-    axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-    return _save(fig, path)
+    return _finish_panels(fig, axes, [f"{name} [rad/s]" for name in names], title, path)
 
 
 def plot_coupling(logs: Sequence[RunLog], path: Path, title: str) -> Path:

@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Transform, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
@@ -204,3 +205,14 @@ def joint_state_to_wheels(msg: JointState, names: Sequence[str], field: str = "v
     if missing:
         raise JointOrderError(f"JointState lacks joints {missing}; it has {list(msg.name)}")
     return stamp_to_ns(msg.header.stamp), np.array([values[index[n]] for n in names], dtype=float)
+
+
+# ------------------------------------------------------------- diagnostics
+def make_diagnostics(stamp: Time, name: str, level: bytes, message: str, values: dict) -> DiagnosticArray:
+    """A DiagnosticArray with one status ``name`` (hardware_id ``mwmr``); values become strings."""
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id="mwmr")
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    array = DiagnosticArray()
+    array.header.stamp = stamp
+    array.status = [status]
+    return array

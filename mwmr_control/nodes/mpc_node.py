@@ -22,7 +22,7 @@ import time
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -39,6 +39,7 @@ from mwmr_control.nodes.conversions import (
     DEFAULT_WHEEL_JOINTS,
     NS_PER_S,
     contract_qos,
+    make_diagnostics,
     make_joint_state,
     odometry_to_arrays,
     reference_trajectory_to_array,
@@ -267,13 +268,7 @@ class MpcNode(Node):
             self._publish_stop(stamp, f"odometry is stale ({age:.2f} s old)")
 
     def _publish_diagnostics(self, level: bytes, message: str, values: dict[str, Any]) -> None:
-        status = DiagnosticStatus(level=level, name="mwmr/mpc",
-                                  message=message, hardware_id="mwmr")
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diag_pub.publish(array)
+        self.diag_pub.publish(make_diagnostics(self.get_clock().now().to_msg(), "mwmr/mpc", level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:

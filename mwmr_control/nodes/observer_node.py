@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -31,6 +31,7 @@ from mwmr_control.nodes.conversions import (
     JointOrderError,
     contract_qos,
     joint_state_to_wheels,
+    make_diagnostics,
     make_twist_stamped,
     odometry_to_arrays,
     sensor_qos,
@@ -152,22 +153,17 @@ class ObserverNode(Node):
 
     def _publish_diagnostics(self, stamp: int, estimate: np.ndarray) -> None:
         level, message = DiagnosticStatus.OK, f"{self.name_} estimating"
-        values = [KeyValue(key="stamp_ns", value=str(stamp)),
-                  KeyValue(key="estimate_norm", value=f"{math.sqrt(float(estimate @ estimate)):.6g}"),
-                  KeyValue(key="sliding_variable", value=" ".join(f"{v:.6g}" for v in self.observer.sliding_variable))]
+        values = {"stamp_ns": stamp, "estimate_norm": f"{math.sqrt(float(estimate @ estimate)):.6g}",
+                  "sliding_variable": " ".join(f"{v:.6g}" for v in self.observer.sliding_variable)}
         if self._wheel_received is not None and not self.lockstep:
             age = (self.get_clock().now() - self._wheel_received).nanoseconds / NS_PER_S
-            values.append(KeyValue(key="wheel_input_age_s", value=f"{age:.4f}"))
+            values["wheel_input_age_s"] = f"{age:.4f}"
             if age > self.get_parameter("wheel_timeout_s").value:
                 level, message = DiagnosticStatus.WARN, "wheel-speed input is stale"
         for key, gains in self.observer.gains().items():
-            values.append(KeyValue(key=key, value=" ".join(f"{g:.6g}" for g in gains)))
-        status = DiagnosticStatus(level=level, name="mwmr/observer", message=message, hardware_id="mwmr")
-        status.values = values
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diag_pub.publish(array)
+            values[key] = " ".join(f"{g:.6g}" for g in gains)
+        self.diag_pub.publish(make_diagnostics(self.get_clock().now().to_msg(), "mwmr/observer", level, message,
+                                               values))
 
 
 def main(args: list[str] | None = None) -> int:
