@@ -419,8 +419,3 @@ class ModelPredictiveController:
             predicted_states=np.full((self._np, STATE_SIZE), np.nan),
         )
 
-
-def world_state(pose: np.ndarray, velocity_world: np.ndarray) -> np.ndarray:
-    """Stack a pose (3,) and a world velocity (3,) into the MPC state (6,)."""
-    return np.concatenate([np.asarray(pose, float), np.asarray(velocity_world, float)])
-

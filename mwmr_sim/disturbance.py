@@ -63,28 +63,9 @@ class SinusoidalDisturbance:
     def __call__(self, time_s: float) -> np.ndarray:
         return np.array(self.components(time_s))
 
-    def peak(self, duration_s: float, sample_time_s: float) -> float:
-        """Largest ``|f_i(t)|`` over samples of ``[0, duration_s]``."""
-        times = np.arange(0.0, duration_s + 0.5 * sample_time_s, sample_time_s)
-        return float(max(np.max(np.abs(self(t))) for t in times)) if times.size else 0.0
-
     def scaled(self, scale: float) -> "SinusoidalDisturbance":
         """Same shape, another scale."""
         return SinusoidalDisturbance(self.offsets, self.terms, scale)
-
-    def to_config(self) -> dict[str, Any]:
-        """The mapping :func:`disturbance_from_config` reads."""
-        spec: dict[str, Any] = {"scale": self.scale}
-        for axis, offset, terms in zip(AXES, self.offsets, self.terms):
-            spec[axis] = {
-                "offset": float(offset),
-                "terms": [
-                    {"amplitude": t.amplitude, "frequency_rad_s": t.frequency_rad_s, "function": t.function,
-                     "phase_rad": t.phase_rad}
-                    for t in terms
-                ],
-            }
-        return spec
 
 
 def disturbance_from_config(spec: Mapping[str, Any] | None) -> SinusoidalDisturbance:

@@ -19,7 +19,7 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
@@ -301,7 +301,3 @@ def _collect(schema: Any, channel: Any, message: Any, messages: list, channels: 
         definitions[type_name] = schema.data.decode(errors="replace")
     messages.append(LoggedMessage(channel.topic, type_name, message.data, message.log_time, message.publish_time))
 
-
-def iter_topic(contents: LogContents, topic: str) -> Iterator[LoggedMessage]:
-    """Messages of one topic, in file order."""
-    return (m for m in contents.messages if m.topic == topic)

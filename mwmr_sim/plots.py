@@ -13,7 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
 
 from mwmr_control.model import coupling_residual  # noqa: E402
 from mwmr_sim.batch import RunLog  # noqa: E402

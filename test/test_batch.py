@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mwmr_sim.batch import run_closed_loop
-from mwmr_sim.metrics import run_metrics, tracking_error
+from mwmr_sim.metrics import run_metrics
 from mwmr_sim.scenario import load_scenario
 from mwmr_sim.tools.experiment import main as experiment_main
 from mwmr_control.validation import ConfigError

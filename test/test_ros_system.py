@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import REPO, mwmr, next_domain_id
+from conftest import mwmr, next_domain_id
 
 pytest.importorskip("rclpy")
 
 from mwmr_sim.batch import run_closed_loop  # noqa: E402
-from mwmr_sim.metrics import tracking_error  # noqa: E402
 from mwmr_sim.scenario import load_scenario  # noqa: E402
 
 DURATION = 42.0  # past the first corner of the rectangle (t = 40 s)

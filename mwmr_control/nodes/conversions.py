@@ -77,11 +77,6 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def finite(values: Sequence[float]) -> bool:
-    """True when every value is a finite number."""
-    return all(math.isfinite(v) for v in values)
-
-
 # ----------------------------------------------------------------- odometry
 def make_odometry(
     stamp_ns: int, pose: np.ndarray, twist_body: np.ndarray, frame_id: str = "odom", child_frame_id: str = "base_link"

@@ -10,7 +10,6 @@ give: the parameter, the value and the allowed range.
 from __future__ import annotations
 
 import dataclasses
-import sys
 from dataclasses import dataclass, fields
 from typing import Any, Callable, Iterable
 
@@ -138,8 +137,3 @@ def install_validator(node: Node, sections: list[ConfigSection], on_change: Call
     node.add_on_set_parameters_callback(validate)
     node.add_post_set_parameters_callback(lambda params: on_change())
 
-
-def exit_on_config_error(node_name: str, exc: Exception) -> int:
-    """Print a one-line refusal and return the exit code for main()."""
-    print(f"{node_name}: refusing to start: {exc}", file=sys.stderr)
-    return 2

@@ -14,7 +14,6 @@ a multiple of T; real-time mode on a timer, with ``t = 0`` at start-up plus
 
 from __future__ import annotations
 
-import numpy as np
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
