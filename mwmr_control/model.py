@@ -230,6 +230,7 @@ class NominalDynamics:
         self.jr_minv = self.jr @ self.inertia_inv  # (3, 4)
         self.damping = params.viscous_friction_n_m_s * np.diag(np.diag(self.jr @ self.inertia_inv @ self.jv))
         self.skew = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        self._g22_base: dict[float, np.ndarray] = {}
 
     def continuous(self, phi: float, phi_dot: float) -> tuple[np.ndarray, np.ndarray]:
         """``A(phi, phi_dot)`` (6, 6) and ``B(phi)`` (6, 4) of eq. (15)."""
@@ -265,8 +266,8 @@ class NominalDynamics:
         t = sample_time_s
         g = np.eye(6)
         h = np.zeros((6, 4))
-        g22 = np.eye(3) - t * (phi_dot * self.skew + self.damping)
-        h2 = t * (rotation(phi) @ self.jr_minv)
+        g22s, h2s = self.velocity_blocks(np.array([phi]), np.array([phi_dot]), t)
+        g22, h2 = g22s[0], h2s[0]
         g[3:6, 3:6] = g22
         h[3:6, :] = h2
         if semi_implicit:
@@ -275,6 +276,38 @@ class NominalDynamics:
         else:
             g[0:3, 3:6] = t * np.eye(3)
         return g, h
+
+    def velocity_blocks(
+        self, phis: np.ndarray, phi_dots: np.ndarray, sample_time_s: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity rows of ``G_k`` and ``H_k`` for N linearisation points at once.
+
+        Parameters
+        ----------
+        phis, phi_dots : numpy.ndarray, shape (N,)
+            Headings [rad] and yaw rates [rad/s].
+        sample_time_s : float
+            ``T`` [s].
+
+        Returns
+        -------
+        g22 : numpy.ndarray, shape (N, 3, 3)
+            ``I - T (phi_dot S + D_theta J_r M^-1 J_v)``.
+        h2 : numpy.ndarray, shape (N, 3, 4)
+            ``T D(phi) J_r M^-1``.
+        """
+        t = sample_time_s
+        base = self._g22_base.get(t)
+        if base is None:  # I - T D_theta C depends only on T: computed once per sample time
+            base = self._g22_base[t] = (np.eye(3) - t * self.damping)[None]
+        g22 = base - (t * np.asarray(phi_dots))[:, None, None] * self.skew[None]
+        c, s = np.cos(phis), np.sin(phis)
+        jm = t * self.jr_minv
+        h2 = np.empty((len(phis), 3, 4))
+        h2[:, 0] = c[:, None] * jm[0] - s[:, None] * jm[1]
+        h2[:, 1] = s[:, None] * jm[0] + c[:, None] * jm[1]
+        h2[:, 2] = jm[2]
+        return g22, h2
 
     def friction_torque(self, wheel_speeds: np.ndarray) -> np.ndarray:
         """Nominal friction torque ``D_theta w + f tanh(w / w_s)`` (4,) [N m]."""

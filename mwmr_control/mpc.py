@@ -222,8 +222,6 @@ class ModelPredictiveController:
         self._a_dense[: self._n_var] = self._e_bar
         self._a_dense[self._n_var : 2 * self._n_var] = np.eye(self._n_var)
         self._diag = np.diag_indices(self._n_var)
-        self._t_jr_minv = config.sample_time_s * self.dynamics.jr_minv
-        self._g22_base = np.eye(3) - config.sample_time_s * self.dynamics.damping
         self._solver: osqp.OSQP | None = None
         self.previous_torque = np.zeros(INPUT_SIZE)
         self._previous_plan: np.ndarray | None = None
@@ -295,13 +293,7 @@ class ModelPredictiveController:
         # Linearisation points: the measured state for j = 0, the reference for j >= 1.
         phis = np.concatenate([[state[2]], reference[1:np_, 2]])
         phi_dots = np.concatenate([[state[5]], reference[1:np_, 5]])
-        g22s = self._g22_base[None] - (t * phi_dots)[:, None, None] * dyn.skew[None]
-        c, s = np.cos(phis), np.sin(phis)
-        jm = self._t_jr_minv  # T J_r M^-1, (3, 4)
-        h2s = np.empty((np_, 3, INPUT_SIZE))
-        h2s[:, 0] = c[:, None] * jm[0] - s[:, None] * jm[1]
-        h2s[:, 1] = s[:, None] * jm[0] + c[:, None] * jm[1]
-        h2s[:, 2] = jm[2]
+        g22s, h2s = dyn.velocity_blocks(phis, phi_dots, t)
         h2u = h2s @ u_prev
         for j in range(np_):
             g22, h2 = g22s[j], h2s[j]
