@@ -24,6 +24,15 @@ import numpy as np
 
 from mwmr_control.validation import require_positive, require_non_negative
 
+#: Default wheel joint names, in the core's order (FL, FR, RL, RR). Topics always
+#: identify wheels by these names, never by position.
+DEFAULT_WHEEL_JOINTS = (
+    "front_left_wheel_joint",
+    "front_right_wheel_joint",
+    "rear_left_wheel_joint",
+    "rear_right_wheel_joint",
+)
+
 #: Null-space direction of ``J_r``: ``w1 + w2 - w3 - w4 = 0`` is the coupling
 #: constraint every physically consistent set of wheel speeds satisfies.
 COUPLING_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0])

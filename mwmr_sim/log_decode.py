@@ -16,16 +16,10 @@ import numpy as np
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
-from mwmr_control.model import body_to_world
+from mwmr_control.model import DEFAULT_WHEEL_JOINTS, body_to_world
 from mwmr_sim.batch import RunLog
 from mwmr_sim.mcap_io import LogContents
 
-DEFAULT_WHEEL_JOINTS = (
-    "front_left_wheel_joint",
-    "front_right_wheel_joint",
-    "rear_left_wheel_joint",
-    "rear_right_wheel_joint",
-)
 
 
 def make_decoder(contents: LogContents) -> Callable[[str, bytes], Any]:

@@ -20,13 +20,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-#: Default wheel joint names, in the core's order (FL, FR, RL, RR).
-DEFAULT_WHEEL_JOINTS = (
-    "front_left_wheel_joint",
-    "front_right_wheel_joint",
-    "rear_left_wheel_joint",
-    "rear_right_wheel_joint",
-)
+from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported for the nodes
+
 
 NS_PER_S = 1_000_000_000
 
@@ -211,3 +206,19 @@ def make_diagnostics(stamp: Time, name: str, level: bytes, message: str, values:
     array.header.stamp = stamp
     array.status = [status]
     return array
+
+
+def valid_wheels(msg: JointState, names: Sequence[str], logger, what: str) -> tuple[int, np.ndarray] | None:
+    """``(stamp_ns, wheel values)`` of a JointState, or None after logging why it is ignored.
+
+    Ignored: wheels missing by name, a length mismatch, or non-finite values.
+    """
+    try:
+        stamp, wheels = joint_state_to_wheels(msg, names)
+    except JointOrderError as exc:
+        logger.error(f"ignoring {what}: {exc}", throttle_duration_sec=5.0)
+        return None
+    if not np.all(np.isfinite(wheels)):
+        logger.error(f"ignoring non-finite {what}", throttle_duration_sec=5.0)
+        return None
+    return stamp, wheels

@@ -28,13 +28,12 @@ from mwmr_control.nodes import parameter_info as info
 from mwmr_control.nodes.conversions import (
     DEFAULT_WHEEL_JOINTS,
     NS_PER_S,
-    JointOrderError,
     contract_qos,
-    joint_state_to_wheels,
     make_diagnostics,
     make_twist_stamped,
     odometry_to_arrays,
     sensor_qos,
+    valid_wheels,
 )
 from mwmr_control.nodes.params import ConfigSection, install_validator
 from mwmr_control.nodes.runtime import run_node
@@ -90,14 +89,10 @@ class ObserverNode(Node):
         self.get_logger().info("parameters changed: observer restarted")
 
     def _on_wheels(self, msg: JointState) -> None:
-        try:
-            stamp, wheels = joint_state_to_wheels(msg, self.wheel_joints)
-        except JointOrderError as exc:
-            self.get_logger().error(f"ignoring wheel speeds: {exc}", throttle_duration_sec=5.0)
+        parsed = valid_wheels(msg, self.wheel_joints, self.get_logger(), "wheel speeds")
+        if parsed is None:
             return
-        if not np.all(np.isfinite(wheels)):
-            self.get_logger().warn("ignoring non-finite wheel speeds", throttle_duration_sec=5.0)
-            return
+        stamp, wheels = parsed
         self._wheels, self._wheel_stamp = wheels, stamp
         self._wheel_received = self.get_clock().now()
         if self.lockstep:

@@ -27,12 +27,11 @@ from mwmr_control.nodes import parameter_info as info
 from mwmr_control.nodes.conversions import (
     DEFAULT_WHEEL_JOINTS,
     NS_PER_S,
-    JointOrderError,
     contract_qos,
-    joint_state_to_wheels,
     make_odometry,
     make_twist_stamped,
     ns_to_stamp,
+    valid_wheels,
 )
 from mwmr_control.nodes.params import ConfigSection
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
@@ -126,14 +125,10 @@ class PlantNode(Node):
         self.disturbance_pub.publish(make_twist_stamped(stamp, meas.disturbance_body))
 
     def _on_command(self, msg: JointState) -> None:
-        try:
-            stamp, wheels = joint_state_to_wheels(msg, self.wheel_joints)
-        except JointOrderError as exc:
-            self.get_logger().error(f"ignoring command: {exc}", throttle_duration_sec=5.0)
+        parsed = valid_wheels(msg, self.wheel_joints, self.get_logger(), "wheel command")
+        if parsed is None:
             return
-        if not np.all(np.isfinite(wheels)):
-            self.get_logger().error("ignoring a non-finite wheel command", throttle_duration_sec=5.0)
-            return
+        stamp, wheels = parsed
         if not self.lockstep:
             self._command = wheels
             self._command_received_ns = self.get_clock().now().nanoseconds
