@@ -9,7 +9,7 @@ from typing import Callable
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from mwmr_control.validation import ConfigError
@@ -27,7 +27,12 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # Short waits: the loop notices a shutdown (signal, request_shutdown) within 0.1 s
+        # even if a wake-up of the wait set is missed.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ConfigError as exc:
         print(f"{name}: refusing to start: {exc}", file=sys.stderr, flush=True)
         code = 2
