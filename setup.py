@@ -40,14 +40,22 @@ setup(
     extras_require={
         # ROS 2 Jazzy from PyPI wheels, for machines without a ROS install.
         "ros": ["ros-jazzy-rclpy", "ros-jazzy-common-interfaces", "ros-jazzy-rmw-fastrtps-cpp"],
+        # mwmr view: live view in Foxglove over its WebSocket protocol.
+        "view": ["foxglove-sdk>=0.30"],
+        # mwmr tune: observer / MPC tuning studies.
+        "tune": ["optuna>=4"],
+        # --dask SCHEDULER: campaigns on a Dask cluster (LocalCluster in the tests).
+        "cluster": ["dask[distributed]>=2024.1"],
         "test": [
             "pytest>=7",
             "rosbags>=0.9",  # the independent second MCAP reader in the tests
+            "websockets>=12",  # a Foxglove WebSocket client for the mwmr view test
             "colcon-core",
             "colcon-ros",
             "colcon-python-setup-py",
         ],
-        "bench": ["cvxpy>=1.4"],
+        # make bench: the peers of the speed comparison and a sampling profiler.
+        "bench": ["cvxpy>=1.4", "clarabel", "do-mpc>=4.6", "py-spy"],
     },
     zip_safe=True,
     maintainer="mwmr developers",

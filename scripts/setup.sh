@@ -2,13 +2,13 @@
 # Create .venv/ in the repo root and install the package with ROS 2 Jazzy from PyPI
 # wheels plus the test tools. Safe to run again: it only installs what is missing.
 #   scripts/setup.sh          runtime + tests
-#   scripts/setup.sh bench    also the benchmark extras (cvxpy)
+#   scripts/setup.sh bench    also the benchmark extras (cvxpy, do-mpc, py-spy)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 python="${PYTHON:-python3}"
-extras="ros,test"
-if [ "${1:-}" = "bench" ]; then extras="ros,test,bench"; fi
+extras="ros,view,tune,cluster,test"
+if [ "${1:-}" = "bench" ]; then extras="$extras,bench"; fi
 stamp=".venv/.mwmr-installed-${extras//,/-}"
 if [ ! -x .venv/bin/python ]; then
   echo "[setup] creating .venv with $($python --version 2>&1)"

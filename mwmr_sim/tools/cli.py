@@ -15,6 +15,7 @@ COMMANDS = {
     "record": ("mwmr_sim.tools.record", "record ROS 2 topics to an MCAP file (rosbag2 layout)"),
     "replay": ("mwmr_sim.tools.replay", "play an MCAP log back onto ROS 2 topics"),
     "report": ("mwmr_sim.tools.report", "metrics, CSV and figures from an MCAP log; re-run an observer offline"),
+    "view": ("mwmr_sim.tools.view", "serve the running system or a log to Foxglove (WebSocket) for a live look"),
 }
 
 USAGE = "usage: mwmr {" + ",".join(COMMANDS) + "} [options]   (mwmr COMMAND --help for details)\n\n" + "\n".join(
