@@ -26,7 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mwmr_control.mpc import ModelPredictiveController, wrap_angle  # noqa: E402
+from mwmr_control.frames import wrap_angle  # noqa: E402
+from mwmr_control.mpc import ModelPredictiveController  # noqa: E402
 from mwmr_control.observers import make_observer  # noqa: E402
 from mwmr_control.tracker import TrackingController  # noqa: E402
 from mwmr_sim.plant import MecanumPlant  # noqa: E402

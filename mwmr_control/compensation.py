@@ -12,29 +12,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mwmr_control.validation import require_positive
+from mwmr_control.schema import param, validate_fields
 
 
 @dataclass(frozen=True)
 class WheelLimits:
-    """Limits on the final wheel command.
+    """Limits on the final wheel command (ours: the paper bounds only the torques).
 
-    Attributes
-    ----------
-    max_wheel_speed_rad_s : float
-        Largest ``|w_i|`` [rad/s]. Our choice: 10 rad/s (0.5 m/s at r = 0.05 m),
-        five times the paper's reference wheel speeds.
-    max_wheel_acceleration_rad_s2 : float
-        Largest ``|w_i(k) - w_i(k-1)| / T`` [rad/s^2]. Our choice: 20 rad/s^2
-        (1 m/s^2 rim acceleration).
+    The speed limit scales all four wheels together; the acceleration limit
+    scales the change of the whole vector.
     """
 
-    max_wheel_speed_rad_s: float = 10.0
-    max_wheel_acceleration_rad_s2: float = 20.0
+    max_wheel_speed_rad_s: float = param(
+        20.0, "largest commanded |wheel speed|, all wheels scaled together (ours: 1 m/s at r = 0.05 m, five times "
+        "the paper's reference speeds)", "rad/s", lower=0.0, upper=1e4, lower_open=True)
+    max_wheel_acceleration_rad_s2: float = param(
+        20.0, "largest |wheel speed change| per second, the change scaled as a vector (ours: 1 m/s^2 at the rim)",
+        "rad/s^2", lower=0.0, upper=1e6, lower_open=True)
 
     def __post_init__(self) -> None:
-        require_positive("max_wheel_speed_rad_s", self.max_wheel_speed_rad_s, upper=1e4)
-        require_positive("max_wheel_acceleration_rad_s2", self.max_wheel_acceleration_rad_s2, upper=1e6)
+        validate_fields(self)
 
 
 def compensate(nominal_wheel_speeds: np.ndarray, estimate_body: np.ndarray, jv: np.ndarray) -> np.ndarray:

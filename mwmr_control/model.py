@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mwmr_control.validation import require_positive, require_non_negative
+from mwmr_control.schema import param, validate_fields
 
 #: Default wheel joint names, in the core's order (FL, FR, RL, RR). Topics always
 #: identify wheels by these names, never by position.
@@ -40,53 +40,33 @@ COUPLING_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0])
 
 @dataclass(frozen=True)
 class MecanumParams:
-    """Physical parameters of a four-wheel Mecanum base.
+    """Physical parameters of a four-wheel Mecanum base (the controller's model).
 
-    Attributes
-    ----------
-    wheel_radius_m : float
-        ``r`` [m]. Paper §6: 0.05 m.
-    half_length_m : float
-        ``L`` [m], distance from the centre to the wheel axle line along x.
-        Paper §6: 0.35 m.
-    half_width_m : float
-        ``l`` [m], distance from the centre to the wheel along y. Paper §6: 0.25 m.
-    mass_kg : float
-        ``m`` [kg]. Not given by the paper; 20 kg is a typical small
-        Mecanum base of 0.7 m x 0.5 m (our choice).
-    yaw_inertia_kg_m2 : float
-        ``J_z`` [kg m^2]. Not given; a uniform 20 kg plate of 0.7 m x 0.5 m
-        has ``m (a^2 + b^2) / 12 = 1.23`` kg m^2 (our choice).
-    wheel_inertia_kg_m2 : float
-        ``J_w`` [kg m^2] of one wheel about its axle. Not given; a 0.5 kg
-        disc of radius 0.05 m: ``0.5 * 0.5 * 0.05^2 = 6.25e-4`` (our choice).
-    viscous_friction_n_m_s : float
-        ``D_theta`` [N m s / rad], wheel viscous friction. Not given; 0.01
-        (our choice: small geared hub motor).
-    static_friction_n_m : float
-        ``f`` [N m], Coulomb friction per wheel. Not given; 0.0 by default so
-        that the nominal model matches eq. (12) with ``f = 0``; set it to add
-        a smoothed Coulomb term ``f tanh(w / 0.05)`` to the nominal model.
+    Geometry from the paper (§6); the rest is not given there and is our
+    choice for a small 0.7 m x 0.5 m base. The wheels are speed-controlled,
+    so m, J_z, J_w and D_theta only shape the MPC's internal model: they are
+    tuning, not identification (``mwmr identify`` estimates the geometry).
     """
 
-    wheel_radius_m: float = 0.05
-    half_length_m: float = 0.35
-    half_width_m: float = 0.25
-    mass_kg: float = 20.0
-    yaw_inertia_kg_m2: float = 1.23
-    wheel_inertia_kg_m2: float = 6.25e-4
-    viscous_friction_n_m_s: float = 0.01
-    static_friction_n_m: float = 0.0
+    wheel_radius_m: float = param(0.05, "wheel radius r (paper: 0.05)", "m", lower=0.0, upper=1.0,
+                                  lower_open=True, read_only=True)
+    half_length_m: float = param(0.35, "half wheelbase L, centre to axle line along x (paper: 0.35)", "m",
+                                 lower=0.0, upper=10.0, lower_open=True, read_only=True)
+    half_width_m: float = param(0.25, "half track l, centre to wheel along y (paper: 0.25)", "m",
+                                lower=0.0, upper=10.0, lower_open=True, read_only=True)
+    mass_kg: float = param(20.0, "total mass m (ours: small 0.7 m x 0.5 m base)", "kg", lower=0.0, upper=1e5,
+                           lower_open=True, read_only=True)
+    yaw_inertia_kg_m2: float = param(1.23, "yaw inertia J_z (ours: uniform 20 kg plate, m (a^2 + b^2) / 12)",
+                                     "kg m^2", lower=0.0, upper=1e5, lower_open=True, read_only=True)
+    wheel_inertia_kg_m2: float = param(6.25e-4, "wheel inertia J_w about its axle (ours: 0.5 kg disc of r = 0.05 m)",
+                                       "kg m^2", lower=0.0, upper=1e3, lower_open=True, read_only=True)
+    viscous_friction_n_m_s: float = param(0.01, "wheel viscous friction D_theta (ours: small geared hub motor)",
+                                          "N m s/rad", lower=0.0, upper=1e3, read_only=True)
+    static_friction_n_m: float = param(0.0, "wheel Coulomb friction f, smoothed as f tanh(w / 0.05) (ours: 0, "
+                                       "eq. 12 with f = 0)", "N m", lower=0.0, upper=1e3, read_only=True)
 
     def __post_init__(self) -> None:
-        require_positive("wheel_radius_m", self.wheel_radius_m, upper=1.0)
-        require_positive("half_length_m", self.half_length_m, upper=10.0)
-        require_positive("half_width_m", self.half_width_m, upper=10.0)
-        require_positive("mass_kg", self.mass_kg, upper=1e5)
-        require_positive("yaw_inertia_kg_m2", self.yaw_inertia_kg_m2, upper=1e5)
-        require_positive("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2, upper=1e3)
-        require_non_negative("viscous_friction_n_m_s", self.viscous_friction_n_m_s, upper=1e3)
-        require_non_negative("static_friction_n_m", self.static_friction_n_m, upper=1e3)
+        validate_fields(self)
 
     @property
     def lever_m(self) -> float:
@@ -206,13 +186,12 @@ def coupling_residual(wheel_speeds: np.ndarray) -> np.ndarray:
     return w[..., 0] + w[..., 1] - w[..., 2] - w[..., 3]
 
 
-def project_to_feasible_wheels(params: MecanumParams, wheel_speeds: np.ndarray) -> np.ndarray:
+def project_to_feasible_wheels(wheel_speeds: np.ndarray) -> np.ndarray:
     """Orthogonal projection of wheel speeds (4,) onto the range of ``J_v``.
 
     Removes the component along ``COUPLING_DIRECTION`` so that the coupling
     constraint holds to rounding error; the body twist ``J_r w`` is unchanged.
     """
-    del params  # the null direction does not depend on the geometry
     w = np.asarray(wheel_speeds, dtype=float)
     n = COUPLING_DIRECTION
     return w - (n @ w) / 4.0 * n
@@ -354,4 +333,4 @@ class NominalDynamics:
             ``T`` [s].
         """
         accel = self.inertia_inv @ (torques - self.friction_torque(wheel_speeds))
-        return project_to_feasible_wheels(self.params, wheel_speeds + sample_time_s * accel)
+        return project_to_feasible_wheels(wheel_speeds + sample_time_s * accel)

@@ -31,99 +31,75 @@ import osqp
 import scipy.sparse as sparse
 
 from mwmr_control.model import MecanumParams, NominalDynamics
-from mwmr_control.validation import ConfigError, require_int_range, require_positive, require_range, require_vector
+from mwmr_control.frames import wrap_angle
+from mwmr_control.schema import param, validate_fields
+from mwmr_control.validation import ConfigError, require_int_range
 
 STATE_SIZE = 6
 INPUT_SIZE = 4
-_OSQP_SOLVED = 1
+
+
+STATE_WEIGHT_UNITS = "1/m^2, 1/m^2, 1/rad^2, s^2/m^2, s^2/m^2, s^2/rad^2"
 
 
 @dataclass(frozen=True)
 class MpcConfig:
-    """MPC tuning (paper §6.1 values by default).
+    """MPC tuning (paper §6.1 and eq. 51 by default).
 
-    Attributes
-    ----------
-    sample_time_s : float
-        ``T`` [s] (paper: 0.1).
-    prediction_horizon : int
-        ``Np`` [samples] (paper: 5).
-    control_horizon : int
-        ``Nc`` [samples], ``1 <= Nc <= Np`` (paper: 2).
-    state_weights : tuple of 6 float
-        Diagonal of ``Q`` for (x [1/m^2], y [1/m^2], phi [1/rad^2],
-        x_dot, y_dot [s^2/m^2], phi_dot [s^2/rad^2]) (paper: 100,100,100,50,50,50).
-    input_rate_weights : tuple of 4 float
-        Diagonal of ``P`` per wheel [1/(N m)^2] (paper prints a 6-entry
-        identity; ``P`` acts on four wheel increments, so it is ``I_4``).
-    torque_min_n_m, torque_max_n_m : tuple of 4 float
-        Bounds on ``u`` [N m] (eq. 51: -6, 6).
-    torque_rate_min_n_m, torque_rate_max_n_m : tuple of 4 float
-        Bounds on ``du`` [N m per sample] (eq. 51: -0.5, 0.5).
-    state_min, state_max : tuple of 6 float or None
-        Optional bounds on predicted states (world frame). ``None``: no
-        state constraints, and the ``Z`` rows of ``W`` (eq. 30) drop out.
-    semi_implicit : bool
-        Discretise eq. (14) with semi-implicit Euler (default), which is
-        consistent with how eq. (45) applies the command, or with eq. (19)'s
-        forward Euler (``False``); see :meth:`NominalDynamics.discrete`.
-    osqp_eps_abs, osqp_eps_rel : float
-        OSQP tolerances.
-    osqp_max_iter : int
-        OSQP iteration cap.
-    osqp_time_limit_s : float
-        OSQP wall-time cap per solve [s]; 0 disables.
+    Horizons, sample time and discretisation fix the QP's structure and are
+    read-only on a node; weights and bounds may change live (the problem is
+    rebuilt). ``P`` is printed as a 6-entry identity in the paper; it acts on
+    four wheel-torque increments, so it is ``I_4`` here.
     """
 
-    sample_time_s: float = 0.1
-    prediction_horizon: int = 5
-    control_horizon: int = 2
-    state_weights: tuple[float, ...] = (100.0, 100.0, 100.0, 50.0, 50.0, 50.0)
-    input_rate_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
-    torque_min_n_m: tuple[float, ...] = (-6.0, -6.0, -6.0, -6.0)
-    torque_max_n_m: tuple[float, ...] = (6.0, 6.0, 6.0, 6.0)
-    torque_rate_min_n_m: tuple[float, ...] = (-0.5, -0.5, -0.5, -0.5)
-    torque_rate_max_n_m: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5)
-    state_min: tuple[float, ...] | None = None
-    state_max: tuple[float, ...] | None = None
-    semi_implicit: bool = True
-    osqp_eps_abs: float = 1e-7
-    osqp_eps_rel: float = 1e-7
-    osqp_max_iter: int = 4000
-    osqp_time_limit_s: float = 0.0
+    sample_time_s: float = param(0.1, "control period T (paper: 0.1)", "s", lower=0.0, upper=10.0,
+                                 lower_open=True, read_only=True)
+    prediction_horizon: int = param(5, "prediction horizon Np (paper: 5)", "samples", lower=1, upper=200,
+                                    read_only=True)
+    control_horizon: int = param(2, "control horizon Nc, 1 <= Nc <= Np; increments beyond it are 0 (paper: 2)",
+                                 "samples", lower=1, upper=200, read_only=True)
+    state_weights: tuple[float, ...] = param(
+        (100.0, 100.0, 100.0, 50.0, 50.0, 50.0),
+        "diagonal of Q for (x, y, phi, x_dot, y_dot, phi_dot) in odom axes (paper: 100, 100, 100, 50, 50, 50)",
+        STATE_WEIGHT_UNITS, lower=0.0, upper=1e9, length=6)
+    input_rate_weights: tuple[float, ...] = param(
+        (1.0, 1.0, 1.0, 1.0), "diagonal of P per wheel-torque increment (paper: identity)", "1/(N m)^2",
+        lower=0.0, upper=1e9, lower_open=True, length=4)
+    torque_min_n_m: tuple[float, ...] = param((-6.0, -6.0, -6.0, -6.0), "lower bounds on the wheel torques u "
+                                              "(eq. 51: -6)", "N m", lower=-1e6, upper=1e6, length=4)
+    torque_max_n_m: tuple[float, ...] = param((6.0, 6.0, 6.0, 6.0), "upper bounds on the wheel torques u "
+                                              "(eq. 51: 6)", "N m", lower=-1e6, upper=1e6, length=4)
+    torque_rate_min_n_m: tuple[float, ...] = param(
+        (-0.5, -0.5, -0.5, -0.5), "lower bounds on the torque increment du per sample (eq. 51: -0.5)",
+        "N m/sample", lower=-1e6, upper=0.0, length=4)
+    torque_rate_max_n_m: tuple[float, ...] = param(
+        (0.5, 0.5, 0.5, 0.5), "upper bounds on the torque increment du per sample (eq. 51: 0.5)",
+        "N m/sample", lower=0.0, upper=1e6, length=4)
+    state_min: tuple[float, ...] | None = param(
+        None, "optional lower bounds on the predicted states (x, y, phi, x_dot, y_dot, phi_dot) in odom axes; "
+        "unset: no state constraints (the Z rows of eq. 30 drop out)", "m, m, rad, m/s, m/s, rad/s",
+        lower=-1e9, upper=1e9, length=6, read_only=True, kind="float_list")
+    state_max: tuple[float, ...] | None = param(
+        None, "optional upper bounds on the predicted states; set both or neither", "m, m, rad, m/s, m/s, rad/s",
+        lower=-1e9, upper=1e9, length=6, read_only=True, kind="float_list")
+    semi_implicit: bool = param(True, "semi-implicit Euler prediction, consistent with eq. (45); false: eq. (19) "
+                                "forward Euler as printed", read_only=True)
+    osqp_eps_abs: float = param(1e-7, "OSQP absolute tolerance", lower=0.0, upper=1.0, lower_open=True)
+    osqp_eps_rel: float = param(1e-7, "OSQP relative tolerance", lower=0.0, upper=1.0)
+    osqp_max_iter: int = param(4000, "OSQP iteration cap per solve", "iterations", lower=1, upper=1_000_000)
+    osqp_time_limit_s: float = param(0.0, "OSQP wall-time cap per solve; 0 = none", "s", lower=0.0, upper=10.0)
 
     def __post_init__(self) -> None:
-        require_positive("sample_time_s", self.sample_time_s, upper=10.0)
-        require_int_range("prediction_horizon", self.prediction_horizon, 1, 200)
+        validate_fields(self)
         require_int_range("control_horizon", self.control_horizon, 1, self.prediction_horizon)
-        object.__setattr__(self, "state_weights", require_vector("state_weights", self.state_weights, 6, 0.0, 1e9))
-        object.__setattr__(
-            self, "input_rate_weights", require_vector("input_rate_weights", self.input_rate_weights, 4, 0.0, 1e9, True)
-        )
-        for lo_name, hi_name in (("torque_min_n_m", "torque_max_n_m"), ("torque_rate_min_n_m", "torque_rate_max_n_m")):
-            lo = require_vector(lo_name, getattr(self, lo_name), 4, -1e6, 1e6)
-            hi = require_vector(hi_name, getattr(self, hi_name), 4, -1e6, 1e6)
-            object.__setattr__(self, lo_name, lo)
-            object.__setattr__(self, hi_name, hi)
-            for i, (a, b) in enumerate(zip(lo, hi)):
+        for lo_name, hi_name in (("torque_min_n_m", "torque_max_n_m"), ("torque_rate_min_n_m", "torque_rate_max_n_m"),
+                                 ("state_min", "state_max")):
+            lo, hi = getattr(self, lo_name), getattr(self, hi_name)
+            if (lo is None) != (hi is None):
+                raise ConfigError(f"{lo_name} and {hi_name} are invalid: allowed both set or both unset")
+            for i, (a, b) in enumerate(zip(lo or (), hi or ())):
                 if a > b:
                     raise ConfigError(f"{lo_name}[{i}] = {a!r} is invalid: allowed at most {hi_name}[{i}] = {b!r}")
-        for i, (a, b) in enumerate(zip(self.torque_rate_min_n_m, self.torque_rate_max_n_m)):
-            if a > 0.0 or b < 0.0:
-                raise ConfigError(
-                    f"torque_rate bounds [{a!r}, {b!r}] for wheel {i} are invalid: allowed a range containing 0"
-                )
-        if (self.state_min is None) != (self.state_max is None):
-            raise ConfigError("state_min and state_max are invalid: allowed both set or both null")
-        if self.state_min is not None:
-            lo = require_vector("state_min", self.state_min, 6)
-            hi = require_vector("state_max", self.state_max, 6)
-            object.__setattr__(self, "state_min", lo)
-            object.__setattr__(self, "state_max", hi)
-        require_range("osqp_eps_abs", self.osqp_eps_abs, 0.0, 1.0, lower_open=True)
-        require_range("osqp_eps_rel", self.osqp_eps_rel, 0.0, 1.0)
-        require_int_range("osqp_max_iter", self.osqp_max_iter, 1, 1_000_000)
-        require_range("osqp_time_limit_s", self.osqp_time_limit_s, 0.0, 10.0)
 
 
 @dataclass
@@ -158,11 +134,6 @@ class MpcResult:
     step_time_s: float
     iterations: int
     predicted_states: np.ndarray = field(repr=False)
-
-
-def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
-    """Wrap an angle [rad] to ``[-pi, pi)``."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 class _DensePattern:
@@ -208,8 +179,6 @@ class ModelPredictiveController:
         self._p_bar = np.tile(np.asarray(config.input_rate_weights), nc)
         # Lower-block-triangular ones matrix E of eq. (28): u_{k+j} = u_{k-1} + sum_{i<=j} du_i.
         self._e_bar = np.kron(np.tril(np.ones((nc, nc))), np.eye(INPUT_SIZE))
-        # Which increments have acted by prediction step j (0-based): blocks 0..min(j, Nc-1).
-        self._acting = [np.kron(np.ones((1, min(j, nc - 1) + 1)), np.eye(INPUT_SIZE)) for j in range(np_)]
         self._u_lo = np.tile(np.asarray(config.torque_min_n_m), nc)
         self._u_hi = np.tile(np.asarray(config.torque_max_n_m), nc)
         self._du_lo = np.tile(np.asarray(config.torque_rate_min_n_m), nc)
@@ -237,7 +206,7 @@ class ModelPredictiveController:
         c = self.config
         settings = dict(
             verbose=False,
-            polish=False,  # OSQP prints polish notes even when not verbose; eps are tight instead
+            polishing=False,  # OSQP prints polish notes even when not verbose; eps are tight instead
             warm_starting=True,
             eps_abs=c.osqp_eps_abs,
             eps_rel=c.osqp_eps_rel,
@@ -372,7 +341,7 @@ class ModelPredictiveController:
                 self._solver.warm_start(x=shifted)
         result = self._solver.solve(raise_error=False)
         info = result.info
-        if info.status_val != _OSQP_SOLVED or result.x is None or not np.all(np.isfinite(result.x)):
+        if info.status_val != osqp.SolverStatus.OSQP_SOLVED or result.x is None or not np.all(np.isfinite(result.x)):
             self.failures += 1
             return self._fallback(f"fallback: osqp {info.status}", started, state, info)
         plan = np.asarray(result.x, dtype=float)

@@ -24,23 +24,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from mwmr_control.frames import wrap_angle
 from mwmr_control.model import MecanumParams, rotation, wheel_to_body_jacobian
-from mwmr_control.validation import (
-    ConfigError,
-    config_from_mapping,
-    require_choice,
-    require_int_range,
-    require_positive,
-    require_range,
-    require_vector,
-)
+from mwmr_control.schema import param, validate_fields
+from mwmr_control.validation import ConfigError, config_from_mapping, require_choice, require_int_range
 
 _ABS_CAP = 1e3  # cap |s| inside powers so |s|^p cannot overflow [m or rad]
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle [rad] to ``[-pi, pi)``."""
-    return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def saturation(s: np.ndarray, boundary_layer: float) -> np.ndarray:
@@ -54,53 +43,48 @@ def signed_power(x: np.ndarray, exponent: float | np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------- configs
+# Units are per axis: x and y in m, phi in rad (write rad for m on the third entry).
+
+
 @dataclass(frozen=True)
 class AvpsmoConfig:
-    """AVPSMO (eqs. 35-41). Paper §6.2 values by default.
+    """AVPSMO (eqs. 35-41); defaults are the paper's case-2 values (§6.2).
 
-    Attributes
-    ----------
-    xi, varsigma, kappa, sigma : tuple of 3 float
-        Adaptation rates of ``K1..K4`` (eq. 37), per axis (x, y, phi). The
-        paper's list ``eps1 = eps2 = eps3 = 0.2`` is ``xi`` (DESIGN.md §4).
-        Case 2: 0.2, 0.2, 0.2, 0.1; case 1: 0.2, 0.1, 0.2, 0.1.
-    eta1, eta2, eta3 : float
-        Variable-power constants of eq. (36): ``eta1 > 1``, ``0 < eta2 < 1``,
-        ``eta3 > 1``. Case 2: 1.5, 0.1, 1.5; case 1: 1.3, 0.3, 1.6.
-    delta : float
-        Exponent in ``tanh(|s|^delta)``; the paper's "constant going to
-        infinity". 50 makes ``lambda1`` switch at ``|s| = 1`` within 5 %.
-    boundary_layer : float
-        ``chi`` > 0 [m or rad] (paper case 1: 1).
-    k1_initial, k2_initial, k3_initial, k4_initial : tuple of 3 float
-        ``K_i(0)``; not given by the paper. Our choice: the DPSMO gains of
-        §6.2 (3, 1, 3, 1), the observer AVPSMO extends, so the two start alike.
+    The paper's list ``eps1 = eps2 = eps3 = 0.2`` are the adaptation rates
+    ``xi`` of ``K1``; its "constant going to infinity" is ``delta`` (DESIGN.md
+    §4). ``K_i(0)`` are not given: ours are the DPSMO gains (3, 1, 3, 1) of
+    §6.2, the observer AVPSMO extends, so the two start alike.
     """
 
-    xi: tuple[float, ...] = (0.2, 0.2, 0.2)
-    varsigma: tuple[float, ...] = (0.2, 0.2, 0.2)
-    kappa: tuple[float, ...] = (0.2, 0.2, 0.2)
-    sigma: tuple[float, ...] = (0.1, 0.1, 0.1)
-    eta1: float = 1.5
-    eta2: float = 0.1
-    eta3: float = 1.5
-    delta: float = 50.0
-    boundary_layer: float = 1.0
-    k1_initial: tuple[float, ...] = (3.0, 3.0, 3.0)
-    k2_initial: tuple[float, ...] = (1.0, 1.0, 1.0)
-    k3_initial: tuple[float, ...] = (3.0, 3.0, 3.0)
-    k4_initial: tuple[float, ...] = (1.0, 1.0, 1.0)
+    xi: tuple[float, ...] = param((0.2, 0.2, 0.2), "adaptation rates of K1 per axis x, y, phi (eq. 37; paper "
+                                  "eps1..3 = 0.2)", "1/(m^2 s^2)", lower=0.0, upper=1e3, length=3)
+    varsigma: tuple[float, ...] = param((0.2, 0.2, 0.2), "adaptation rates of K2 per axis (eq. 37; paper: 0.2 in "
+                                        "case 2, 0.1 in case 1)", "1/s^2", lower=0.0, upper=1e3, length=3)
+    kappa: tuple[float, ...] = param((0.2, 0.2, 0.2), "adaptation rates of K3 per axis (eq. 37; paper: 0.2)",
+                                     "m^(-2 lambda1)/s^2", lower=0.0, upper=1e3, length=3)
+    sigma: tuple[float, ...] = param((0.1, 0.1, 0.1), "adaptation rates of K4 per axis (eq. 37; paper: 0.1)",
+                                     "m^(-2 lambda2)/s^2", lower=0.0, upper=1e3, length=3)
+    eta1: float = param(1.5, "variable-power constant eta1 > 1 of lambda1 (eq. 36; paper: 1.5 case 2, 1.3 case 1)",
+                        lower=1.0, upper=10.0, lower_open=True)
+    eta2: float = param(0.1, "variable-power constant 0 < eta2 < 1 of lambda1 (eq. 36; paper: 0.1 case 2, 0.3 "
+                        "case 1)", lower=0.0, upper=1.0, lower_open=True, upper_open=True)
+    eta3: float = param(1.5, "variable-power constant eta3 > 1 of lambda2 (eq. 36; paper: 1.5 case 2, 1.6 case 1)",
+                        lower=1.0, upper=10.0, lower_open=True)
+    delta: float = param(50.0, "exponent delta in tanh(|s|^delta), the paper's constant going to infinity (ours: "
+                         "50 switches lambda1 at |s| = 1 within 5 %)", lower=1.0, upper=1000.0)
+    boundary_layer: float = param(1.0, "boundary-layer thickness chi of sat(s / chi) (eq. 35; paper case 1: 1)",
+                                  "m", lower=0.0, upper=1e3, lower_open=True)
+    k1_initial: tuple[float, ...] = param((3.0, 3.0, 3.0), "K1(0) per axis (not given; ours: DPSMO's K1 = 3)", "1/s",
+                                          lower=0.0, upper=1e3, lower_open=True, length=3)
+    k2_initial: tuple[float, ...] = param((1.0, 1.0, 1.0), "K2(0) per axis (not given; ours: DPSMO's K2 = 1)", "m/s",
+                                          lower=0.0, upper=1e3, lower_open=True, length=3)
+    k3_initial: tuple[float, ...] = param((3.0, 3.0, 3.0), "K3(0) per axis (not given; ours: DPSMO's K3 = 3)",
+                                          "m^(1 - lambda1)/s", lower=0.0, upper=1e3, lower_open=True, length=3)
+    k4_initial: tuple[float, ...] = param((1.0, 1.0, 1.0), "K4(0) per axis (not given; ours: DPSMO's K4 = 1)",
+                                          "m^(1 - lambda2)/s", lower=0.0, upper=1e3, lower_open=True, length=3)
 
     def __post_init__(self) -> None:
-        for name in ("xi", "varsigma", "kappa", "sigma"):
-            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
-        for name in ("k1_initial", "k2_initial", "k3_initial", "k4_initial"):
-            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3, lower_open=True))
-        require_range("eta1", self.eta1, 1.0, 10.0, lower_open=True)
-        require_range("eta2", self.eta2, 0.0, 1.0, lower_open=True, upper_open=True)
-        require_range("eta3", self.eta3, 1.0, 10.0, lower_open=True)
-        require_range("delta", self.delta, 1.0, 1000.0)
-        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+        validate_fields(self)
 
 
 @dataclass(frozen=True)
@@ -111,34 +95,32 @@ class DpsmoConfig:
     use the listed values (the law is the same family either way).
     """
 
-    k1: tuple[float, ...] = (3.0, 3.0, 3.0)
-    k2: tuple[float, ...] = (1.0, 1.0, 1.0)
-    k3: tuple[float, ...] = (3.0, 3.0, 3.0)
-    k4: tuple[float, ...] = (1.0, 1.0, 1.0)
-    epsilon1: float = 1.5
-    epsilon2: float = 0.5
-    boundary_layer: float = 1.0
+    k1: tuple[float, ...] = param((3.0, 3.0, 3.0), "K1 per axis (paper: 3)", "1/s", lower=0.0, upper=1e3, length=3)
+    k2: tuple[float, ...] = param((1.0, 1.0, 1.0), "K2 per axis (paper: 1)", "m/s", lower=0.0, upper=1e3, length=3)
+    k3: tuple[float, ...] = param((3.0, 3.0, 3.0), "K3 per axis (paper: 3)", "m^(1 - epsilon1)/s", lower=0.0,
+                                  upper=1e3, length=3)
+    k4: tuple[float, ...] = param((1.0, 1.0, 1.0), "K4 per axis (paper: 1)", "m^(1 - epsilon2)/s", lower=0.0,
+                                  upper=1e3, length=3)
+    epsilon1: float = param(1.5, "power epsilon1 of |s| (paper lists 1.5)", lower=0.0, upper=10.0, lower_open=True)
+    epsilon2: float = param(0.5, "power epsilon2 of |s| (paper lists 0.5)", lower=0.0, upper=10.0, lower_open=True)
+    boundary_layer: float = param(1.0, "boundary-layer thickness chi of sat(s / chi) (as AVPSMO)", "m",
+                                  lower=0.0, upper=1e3, lower_open=True)
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "k3", "k4"):
-            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
-        require_range("epsilon1", self.epsilon1, 0.0, 10.0, lower_open=True)
-        require_range("epsilon2", self.epsilon2, 0.0, 10.0, lower_open=True)
-        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+        validate_fields(self)
 
 
 @dataclass(frozen=True)
 class SmdoConfig:
     """SMDO of ref. [42] (§6.2: K1 = 3, K2 = 1; chi as eq. 36)."""
 
-    k1: tuple[float, ...] = (3.0, 3.0, 3.0)
-    k2: tuple[float, ...] = (1.0, 1.0, 1.0)
-    boundary_layer: float = 1.0
+    k1: tuple[float, ...] = param((3.0, 3.0, 3.0), "K1 per axis (paper: 3)", "1/s", lower=0.0, upper=1e3, length=3)
+    k2: tuple[float, ...] = param((1.0, 1.0, 1.0), "K2 per axis (paper: 1)", "m/s", lower=0.0, upper=1e3, length=3)
+    boundary_layer: float = param(1.0, "boundary-layer thickness chi of sat(s / chi) (as AVPSMO)", "m",
+                                  lower=0.0, upper=1e3, lower_open=True)
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2"):
-            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
-        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
+        validate_fields(self)
 
 
 @dataclass(frozen=True)
@@ -146,30 +128,29 @@ class AtsmdoConfig:
     """ATSMDO of ref. [44] (§6.2: K1 = 1, K2 = 0.1, K3 = 3, K4 = 0.05, m = 2, n = 1, rho = 0.07).
 
     The paper asks ``2 n > m > n > 0`` yet uses m = 2, n = 1; we accept
-    ``n < m <= 2 n``. With m = 2, n = 1 the
-    power ``m/n`` is applied sign-keeping, ``|e_dot|^(m/n) sgn(e_dot)``.
-    ``K4 sgn(s)`` uses ``sat(s / chi)`` with ``boundary_layer`` (chi), as
-    every other observer here does, since a discrete ``sgn`` chatters at
-    ``K4`` amplitude.
+    ``n < m <= 2 n``. With m = 2, n = 1 the power ``m/n`` is applied
+    sign-keeping, ``|e_dot|^(m/n) sgn(e_dot)``. ``K4 sgn(s)`` uses
+    ``sat(s / chi)`` with ``boundary_layer`` (chi), as every other observer
+    here does, since a discrete ``sgn`` chatters at ``K4`` amplitude.
     """
 
-    k1: tuple[float, ...] = (1.0, 1.0, 1.0)
-    k2: tuple[float, ...] = (0.1, 0.1, 0.1)
-    k3: tuple[float, ...] = (3.0, 3.0, 3.0)
-    k4: tuple[float, ...] = (0.05, 0.05, 0.05)
-    m: int = 2
-    n: int = 1
-    rho: float = 0.07
-    boundary_layer: float = 1.0
+    k1: tuple[float, ...] = param((1.0, 1.0, 1.0), "K1 per axis, weight of e_dot in the surface (paper: 1)", "s",
+                                  lower=0.0, upper=1e3, length=3)
+    k2: tuple[float, ...] = param((0.1, 0.1, 0.1), "K2 per axis, weight of |e_dot|^(m/n) in the surface (paper: "
+                                  "0.1)", "m^(1 - m/n) s^(m/n)", lower=0.0, upper=1e3, length=3)
+    k3: tuple[float, ...] = param((3.0, 3.0, 3.0), "K3 per axis (paper: 3)", "1/s", lower=0.0, upper=1e3, length=3)
+    k4: tuple[float, ...] = param((0.05, 0.05, 0.05), "K4 per axis (paper: 0.05)", "m/s", lower=0.0, upper=1e3,
+                                  length=3)
+    m: int = param(2, "terminal power numerator m, n < m <= 2n (paper: 2)", lower=2, upper=200, read_only=True)
+    n: int = param(1, "terminal power denominator n (paper: 1)", lower=1, upper=100, read_only=True)
+    rho: float = param(0.07, "adaptation rate rho of alpha_hat (paper: 0.07)", "1/s^3", lower=0.0, upper=100.0)
+    boundary_layer: float = param(1.0, "boundary-layer thickness chi of sat(sigma / chi) (ours, as AVPSMO)", "m",
+                                  lower=0.0, upper=1e3, lower_open=True)
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "k3", "k4"):
-            object.__setattr__(self, name, require_vector(name, getattr(self, name), 3, 0.0, 1e3))
-        require_int_range("n", self.n, 1, 100)
+        validate_fields(self)
         # The paper asks 2n > m > n but uses m = 2, n = 1; we allow n < m <= 2n.
         require_int_range("m", self.m, self.n + 1, 2 * self.n)
-        require_range("rho", self.rho, 0.0, 100.0)
-        require_positive("boundary_layer", self.boundary_layer, upper=1e3)
 
 
 @dataclass(frozen=True)
@@ -180,21 +161,20 @@ class NesoConfig:
     with a linear zone of width ``fal_delta``), both odd and continuous.
     """
 
-    epsilon: float = 0.1
-    g_function: str = "linear"
-    fal_alpha: float = 0.5
-    fal_delta: float = 0.01
+    epsilon: float = param(0.1, "NESO epsilon, 0 < epsilon < 1; the gain is 1/epsilon (paper: 0.1)", "s",
+                           lower=0.0, upper=1.0, lower_open=True, upper_open=True)
+    g_function: str = param("linear", "odd function g(e): linear (paper) or fal", choices=("linear", "fal"),
+                            read_only=True)
+    fal_alpha: float = param(0.5, "power alpha of fal", lower=0.0, upper=1.0, lower_open=True)
+    fal_delta: float = param(0.01, "half-width of fal's linear zone", "m", lower=0.0, upper=1e3, lower_open=True)
 
     def __post_init__(self) -> None:
-        require_range("epsilon", self.epsilon, 0.0, 1.0, lower_open=True, upper_open=True)
-        require_choice("g_function", self.g_function, ("linear", "fal"))
-        require_range("fal_alpha", self.fal_alpha, 0.0, 1.0, lower_open=True)
-        require_positive("fal_delta", self.fal_delta, upper=1e3)
+        validate_fields(self)
 
 
 @dataclass(frozen=True)
 class NoObserverConfig:
-    """Plain MPC: the estimate is always zero."""
+    """Plain MPC: the estimate is always zero (no parameters)."""
 
 
 # ------------------------------------------------------------------- observers
@@ -440,11 +420,6 @@ OBSERVERS: dict[str, tuple[type[DisturbanceObserver], type]] = {
     "atsmdo": (AtsmdoObserver, AtsmdoConfig),
     "neso": (NesoObserver, NesoConfig),
 }
-
-#: Controller names used by the experiment tool: plain MPC is ``mpc``.
-CONTROLLER_TO_OBSERVER = {"mpc": "none", "avpsmo": "avpsmo", "dpsmo": "dpsmo", "smdo": "smdo",
-                          "atsmdo": "atsmdo", "neso": "neso"}
-
 
 def observer_config(name: str, values: Mapping[str, Any] | None = None) -> Any:
     """Build the config dataclass of observer ``name`` from a mapping.

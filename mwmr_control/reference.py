@@ -17,7 +17,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mwmr_control.model import MecanumParams, body_to_world, wheel_to_body_jacobian
-from mwmr_control.validation import ConfigError, require_positive, require_vector
+from mwmr_control.share import load_yaml_mapping, resolve_data_path, resolve_scenario_path
+from mwmr_control.validation import ConfigError, config_from_mapping, require_positive, require_vector
 
 
 #: Times this close to a segment end [s] count as at it. The velocity jumps at
@@ -152,8 +153,8 @@ def wheel_speed_segments(params: MecanumParams, segments: Sequence[tuple[float, 
     """Convert ``(end_s, wheel speeds [rad/s] (4,))`` segments to body twists via ``J_r``."""
     jr = wheel_to_body_jacobian(params)
     out = []
-    for i, (end_s, wheels) in enumerate(segments):
-        w = np.array(require_vector(f"reference.segments[{i}].wheel_speeds_rad_s", wheels, 4), dtype=float)
+    for end_s, wheels in segments:
+        w = np.asarray(wheels, dtype=float)
         out.append(TwistSegment(float(end_s), tuple(float(v) for v in jr @ w)))
     return out
 
@@ -202,42 +203,56 @@ class CsvPoseReference(ReferenceTrajectory):
         return np.concatenate([pose, self._slopes[i]])
 
 
+def _segment_list(spec: Mapping[str, Any], value_key: str, length: int) -> list[tuple[float, tuple[float, ...]]]:
+    """``(until_s, vector)`` of every segment of a ``reference:`` mapping, validated."""
+    pairs = []
+    for i, seg in enumerate(spec.get("segments") or []):
+        if not isinstance(seg, Mapping) or "until_s" not in seg or value_key not in seg:
+            raise ConfigError(f"reference.segments[{i}] = {seg!r} is invalid: allowed until_s and {value_key}")
+        until = require_positive(f"reference.segments[{i}].until_s", seg["until_s"], upper=1e6)
+        pairs.append((until, require_vector(f"reference.segments[{i}].{value_key}", seg[value_key], length)))
+    return pairs
+
+
 def reference_from_config(spec: Mapping[str, Any], params: MecanumParams, base_dir: Path | None = None) -> ReferenceTrajectory:
     """Build a reference from a scenario's ``reference:`` mapping.
 
-    Types: ``wheel_speed_segments`` (segments with ``until_s`` and
-    ``wheel_speeds_rad_s``), ``body_velocity_segments`` (``until_s`` and
-    ``twist_body`` = (v_x [m/s], v_y [m/s], omega [rad/s])), ``csv``
-    (``csv_path``, relative to the scenario file).
+    Types: ``wheel_speed_segments`` (segments with ``until_s`` [s] and
+    ``wheel_speeds_rad_s`` (4,) [rad/s], converted with ``J_r``),
+    ``body_velocity_segments`` (``until_s`` and ``twist_body`` = (v_x [m/s],
+    v_y [m/s], omega [rad/s])), ``csv`` (``csv_path``: relative to the
+    scenario file, or found in the package's config folders).
     """
     kind = spec.get("type")
     if kind == "csv":
-        path = Path(str(spec.get("csv_path", "")))
-        if base_dir is not None and not path.is_absolute():
-            path = base_dir / path
-        return CsvPoseReference(path)
-    segments = spec.get("segments") or []
+        return CsvPoseReference(resolve_data_path(str(spec.get("csv_path", "")), base_dir))
     if kind == "wheel_speed_segments":
-        pairs = []
-        for i, seg in enumerate(segments):
-            if "until_s" not in seg or "wheel_speeds_rad_s" not in seg:
-                raise ConfigError(f"reference.segments[{i}] = {seg!r} is invalid: allowed until_s and wheel_speeds_rad_s")
-            require_positive(f"reference.segments[{i}].until_s", seg["until_s"], upper=1e6)
-            pairs.append((seg["until_s"], seg["wheel_speeds_rad_s"]))
-        twists = wheel_speed_segments(params, pairs)
+        twists = wheel_speed_segments(params, _segment_list(spec, "wheel_speeds_rad_s", 4))
     elif kind == "body_velocity_segments":
-        twists = []
-        for i, seg in enumerate(segments):
-            if "until_s" not in seg or "twist_body" not in seg:
-                raise ConfigError(f"reference.segments[{i}] = {seg!r} is invalid: allowed until_s and twist_body")
-            require_positive(f"reference.segments[{i}].until_s", seg["until_s"], upper=1e6)
-            twists.append(TwistSegment(float(seg["until_s"]),
-                                       require_vector(f"reference.segments[{i}].twist_body", seg["twist_body"], 3)))
+        twists = [TwistSegment(until, twist) for until, twist in _segment_list(spec, "twist_body", 3)]
     else:
         raise ConfigError(
             f"reference.type = {kind!r} is invalid: allowed wheel_speed_segments, body_velocity_segments, csv"
         )
     return PiecewiseTwistReference(spec.get("start_pose", (0.0, 0.0, 0.0)), twists)
+
+
+def reference_from_scenario(source: Mapping[str, Any], base_dir: Path | None = None) -> ReferenceTrajectory:
+    """The reference of a scenario mapping (its ``reference:`` with the ``robot:`` geometry for ``J_r``)."""
+    robot = config_from_mapping(MecanumParams, source.get("robot"), "robot")
+    return reference_from_config(source.get("reference") or {}, robot, base_dir)
+
+
+def load_reference_file(name_or_path: str | Path) -> tuple[ReferenceTrajectory, float]:
+    """Reference and sample time [s] of a scenario file (a YAML path or a name such as ``rectangle``).
+
+    What a real base needs to follow a planned path without the simulator:
+    only the file's ``reference``, ``robot`` and ``sample_time_s`` are read.
+    """
+    path = resolve_scenario_path(name_or_path)
+    source = load_yaml_mapping(path, "scenario")
+    sample_time = require_positive("sample_time_s", source.get("sample_time_s", 0.1), upper=10.0)
+    return reference_from_scenario(source, path.parent), sample_time
 
 
 def resample_horizon(

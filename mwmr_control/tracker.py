@@ -105,12 +105,12 @@ class TrackingController:
         compensated = estimate_body is not None and bool(np.all(np.isfinite(estimate_body)))
         feed_forward = compensate(np.zeros(4), estimate_body, self._jv) if compensated else np.zeros(4)
         limited = limit_wheel_command(nominal + feed_forward, self.last_command, self.limits, t)
-        command = project_to_feasible_wheels(self.params, limited.wheel_speeds)
+        command = project_to_feasible_wheels(limited.wheel_speeds)
         if limited.limited:
             # Anti-windup: the nominal speeds become those that, compensated,
             # give the command actually sent, so w_nom cannot run away.
             nominal = command - feed_forward
-        self.nominal_wheel_speeds = project_to_feasible_wheels(self.params, nominal)
+        self.nominal_wheel_speeds = project_to_feasible_wheels(nominal)
         self.last_command = command
         return TrackerOutput(
             wheel_command=command,

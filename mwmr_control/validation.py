@@ -15,6 +15,24 @@ class ConfigError(ValueError):
     """A configuration value is outside its allowed range."""
 
 
+def format_number(value: float) -> str:
+    """A bound as people write it: exact integers up to 1e5, short floats otherwise (``1e6``, ``0.01``)."""
+    if isinstance(value, int):
+        return str(value)
+    if math.isfinite(value) and float(value).is_integer() and abs(value) < 1e5:
+        return str(int(value))
+    return f"{value:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+
+
+def interval_text(lower: float | None, upper: float | None, lower_open: bool = False, upper_open: bool = False) -> str:
+    """``[a, b]``, ``(a, b]``...; a missing end is infinite and open."""
+    lo = "-inf" if lower is None else format_number(lower)
+    hi = "inf" if upper is None else format_number(upper)
+    left = "(" if lower_open or lower is None else "["
+    right = ")" if upper_open or upper is None else "]"
+    return f"{left}{lo}, {hi}{right}"
+
+
 def _fail(name: str, value: Any, allowed: str) -> None:
     raise ConfigError(f"{name} = {value!r} is invalid: allowed {allowed}")
 
@@ -40,9 +58,7 @@ def require_range(
 ) -> float:
     """Check ``lower <= value <= upper`` (open ends when asked)."""
     number = require_finite(name, value)
-    lo = "-inf" if lower is None else f"{lower:g}"
-    hi = "inf" if upper is None else f"{upper:g}"
-    text = f"{'(' if lower_open or lower is None else '['}{lo}, {hi}{')' if upper_open or upper is None else ']'}"
+    text = interval_text(lower, upper, lower_open, upper_open)
     if lower is not None and (number < lower or (lower_open and number == lower)):
         _fail(name, value, text)
     if upper is not None and (number > upper or (upper_open and number == upper)):
@@ -79,6 +95,7 @@ def require_vector(
     lower: float | None = None,
     upper: float | None = None,
     lower_open: bool = False,
+    upper_open: bool = False,
 ) -> tuple[float, ...]:
     """Check a sequence of ``length`` finite numbers within a range."""
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, Iterable)):
@@ -87,7 +104,8 @@ def require_vector(
     if len(items) != length:
         _fail(name, value, f"a list of exactly {length} numbers")
     return tuple(
-        require_range(f"{name}[{i}]", item, lower, upper, lower_open=lower_open) for i, item in enumerate(items)
+        require_range(f"{name}[{i}]", item, lower, upper, lower_open=lower_open, upper_open=upper_open)
+        for i, item in enumerate(items)
     )
 
 

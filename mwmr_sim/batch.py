@@ -14,16 +14,19 @@ One control period, in the order the ROS pipeline runs it in lockstep mode
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from mwmr_control.observers import CONTROLLER_TO_OBSERVER, make_observer
+from mwmr_control.observers import make_observer
 from mwmr_control.tracker import TrackingController
 from mwmr_control.validation import require_choice
 from mwmr_sim.plant import MecanumPlant
 from mwmr_sim.scenario import Scenario
 
+#: The paper's comparison: controller name -> observer it feeds forward (plain MPC has none).
+CONTROLLER_TO_OBSERVER = {"mpc": "none", "avpsmo": "avpsmo", "dpsmo": "dpsmo", "smdo": "smdo",
+                          "atsmdo": "atsmdo", "neso": "neso"}
 CONTROLLERS = tuple(CONTROLLER_TO_OBSERVER)
 
 
@@ -60,7 +63,6 @@ class RunLog:
     step_time_s: np.ndarray
     solved: np.ndarray
     wall_time_s: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 def build_tracker(scenario: Scenario) -> TrackingController:

@@ -8,7 +8,6 @@ logs, as-of the newest earlier message in real-time logs).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -16,6 +15,7 @@ import numpy as np
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
+from mwmr_control.frames import quaternion_to_yaw, stamp_ns
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS, body_to_world
 from mwmr_sim.batch import RunLog
 from mwmr_sim.mcap_io import LogContents
@@ -38,12 +38,14 @@ def make_decoder(contents: LogContents) -> Callable[[str, bytes], Any]:
     return decode
 
 
-def stamp_ns(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+def header_stamp_ns(msg: Any) -> int:
+    """The header stamp of a decoded message [ns]."""
+    return stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
 
 
 def yaw(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    """Yaw [rad] of a decoded quaternion."""
+    return quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
 @dataclass
@@ -78,7 +80,7 @@ def decode_series(contents: LogContents, decode: Callable, topic: str, extract: 
         if m.topic != topic:
             continue
         msg = decode(m.type_name, m.data)
-        by_stamp[stamp_ns(msg)] = extract(msg)
+        by_stamp[header_stamp_ns(msg)] = extract(msg)
     stamps = np.array(sorted(by_stamp), dtype=np.int64)
     values = np.array([by_stamp[s] for s in stamps], dtype=float).reshape(-1, width)
     return TopicSeries(stamps, values)
@@ -162,9 +164,9 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         scenario=scenario_name,
         run_index=run_index,
         time_s=(stamps - t0) / 1e9,
-        pose=odom.values[keep] if not exact else odom.values,
+        pose=odom.values[keep],
         reference=reference,
-        wheel_command=commands.at(stamps, exact) if exact else commands.at(stamps, False),
+        wheel_command=commands.at(stamps, exact),
         disturbance=disturbance,
         estimate=estimate,
         torque=torque,

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from mwmr_control.model import coupling_residual
-from mwmr_control.mpc import wrap_angle
+from mwmr_control.frames import wrap_angle
 from mwmr_sim.batch import RunLog
 from mwmr_sim.scenario import Scenario
 

@@ -18,44 +18,29 @@ from typing import Callable
 import numpy as np
 
 from mwmr_control.model import MecanumParams, wheel_to_body_jacobian
-from mwmr_control.validation import require_int_range, require_non_negative, require_range
+from mwmr_control.schema import param, validate_fields
 
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Simulation options.
+    """Simulation options beyond the paper (all off by default, so the plant is exactly eq. 47)."""
 
-    Attributes
-    ----------
-    rk4_substeps : int
-        RK4 steps per sample (>= 1).
-    wheel_radius_scale, half_length_scale, half_width_scale : float
-        True value = nominal value x scale (1.0: no mismatch).
-    odom_position_noise_std_m, odom_yaw_noise_std_rad : float
-        Std. dev. of white noise added to the published pose.
-    wheel_lag_time_constant_s : float
-        First-order lag of wheel speeds behind the command [s]; 0: none.
-    seed : int
-        Seed of the noise generator.
-    """
-
-    rk4_substeps: int = 2
-    wheel_radius_scale: float = 1.0
-    half_length_scale: float = 1.0
-    half_width_scale: float = 1.0
-    odom_position_noise_std_m: float = 0.0
-    odom_yaw_noise_std_rad: float = 0.0
-    wheel_lag_time_constant_s: float = 0.0
-    seed: int = 0
+    rk4_substeps: int = param(2, "RK4 sub-steps per sample (2 changes the case-1 trajectory by 1e-11 m against 20)",
+                              "steps", lower=1, upper=1000, read_only=True)
+    wheel_radius_scale: float = param(1.0, "true / nominal wheel radius (kinematic mismatch)", lower=0.5, upper=2.0,
+                                      read_only=True)
+    half_length_scale: float = param(1.0, "true / nominal half wheelbase L", lower=0.5, upper=2.0, read_only=True)
+    half_width_scale: float = param(1.0, "true / nominal half track l", lower=0.5, upper=2.0, read_only=True)
+    odom_position_noise_std_m: float = param(0.0, "std. dev. of white noise on the published x and y", "m",
+                                             lower=0.0, upper=1.0, read_only=True)
+    odom_yaw_noise_std_rad: float = param(0.0, "std. dev. of white noise on the published yaw", "rad", lower=0.0,
+                                          upper=1.0, read_only=True)
+    wheel_lag_time_constant_s: float = param(0.0, "first-order lag of the wheel speeds behind the command; 0 = none",
+                                             "s", lower=0.0, upper=10.0, read_only=True)
+    seed: int = param(0, "seed of the plant's random generator (noise)", lower=0, upper=2**32 - 1, read_only=True)
 
     def __post_init__(self) -> None:
-        require_int_range("rk4_substeps", self.rk4_substeps, 1, 1000)
-        for name in ("wheel_radius_scale", "half_length_scale", "half_width_scale"):
-            require_range(name, getattr(self, name), 0.5, 2.0)
-        require_non_negative("odom_position_noise_std_m", self.odom_position_noise_std_m, upper=1.0)
-        require_non_negative("odom_yaw_noise_std_rad", self.odom_yaw_noise_std_rad, upper=1.0)
-        require_non_negative("wheel_lag_time_constant_s", self.wheel_lag_time_constant_s, upper=10.0)
-        require_int_range("seed", self.seed, 0, 2**32 - 1)
+        validate_fields(self)
 
 
 @dataclass

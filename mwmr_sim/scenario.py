@@ -14,47 +14,23 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from mwmr_control.compensation import WheelLimits
 from mwmr_control.model import MecanumParams
 from mwmr_control.mpc import MpcConfig
 from mwmr_control.observers import OBSERVERS, observer_config
 from mwmr_control.reference import ReferenceTrajectory, reference_from_config
+from mwmr_control.share import load_yaml_mapping, resolve_scenario_path
 from mwmr_control.validation import (
     ConfigError,
     config_from_mapping,
     require_int_range,
     require_positive,
+    require_range,
     require_vector,
 )
 from mwmr_sim.disturbance import SinusoidalDisturbance, disturbance_from_config
 from mwmr_sim.plant import PlantConfig
-
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent
-
-
-def scenario_dirs() -> list[Path]:
-    """Where named scenarios are looked up: the source tree, then the installed share."""
-    dirs = [PACKAGE_ROOT / "config" / "scenarios"]
-    import sys
-
-    dirs.append(Path(sys.prefix) / "share" / "mwmr_control" / "config" / "scenarios")
-    return dirs
-
-
-def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    """A path as given, or a scenario name such as ``rectangle``."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") and path.exists():
-        return path
-    for directory in scenario_dirs():
-        candidate = directory / f"{name_or_path}.yaml"
-        if candidate.exists():
-            return candidate
-    known = sorted({p.stem for d in scenario_dirs() if d.is_dir() for p in d.glob("*.yaml")})
-    raise ConfigError(f"scenario = {str(name_or_path)!r} is invalid: allowed a YAML path or one of {', '.join(known)}")
-
 
 @dataclass(frozen=True)
 class Scenario:
@@ -115,10 +91,7 @@ def load_scenario(name_or_path: str | Path, run_index: int = 1, overrides: Mappi
         Top-level keys replacing the file's (e.g. ``{"duration_s": 20}``).
     """
     path = resolve_scenario_path(name_or_path)
-    with path.open() as handle:
-        source = yaml.safe_load(handle) or {}
-    if not isinstance(source, dict):
-        raise ConfigError(f"scenario file {str(path)!r} is invalid: allowed a YAML mapping")
+    source = load_yaml_mapping(path, "scenario")
     source.update(dict(overrides or {}))
     return scenario_from_mapping(source, run_index, base_dir=path.parent, path=path)
 
@@ -157,10 +130,10 @@ def scenario_from_mapping(
     runs = require_int_range("monte_carlo.runs", monte_carlo.get("runs", 1), 1, 10000)
     disturbance = disturbance_from_config(source.get("disturbance"))
     if "disturbance_scale_per_run" in monte_carlo:
-        scale = float(monte_carlo["disturbance_scale_per_run"]) * run_index
+        scale = require_range("monte_carlo.disturbance_scale_per_run", monte_carlo["disturbance_scale_per_run"],
+                              -1e3, 1e3) * run_index
         disturbance = disturbance.scaled(scale * disturbance.scale)
-        pose = pose + run_index * step
-    elif monte_carlo:
+    if monte_carlo:
         pose = pose + run_index * step
     return Scenario(
         name=str(source.get("name", path.stem if path else "scenario")),

@@ -114,7 +114,7 @@ def test_nominal_dynamics_reproduce_the_kinematics_of_integrated_wheel_speeds():
 
 def test_projection_removes_only_the_coupling_component():
     w = np.array([1.0, 2.0, 3.0, -4.0])
-    p = project_to_feasible_wheels(P, w)
+    p = project_to_feasible_wheels(w)
     assert abs(coupling_residual(p)) < 1e-14
     np.testing.assert_allclose(wheel_to_body_jacobian(P) @ p, wheel_to_body_jacobian(P) @ w, atol=1e-14)
 

@@ -22,7 +22,7 @@ def test_mpc_keeps_tracking_without_the_observer_and_resumes_compensation(node_p
     common = ("-p", "lockstep:=false")
     node_processes("mwmr_sim.nodes.plant_node", *common, "-p", "scenario:=s_shape", "-p", "run_index:=10",
                    domain_id=domain)
-    node_processes("mwmr_control.nodes.reference_node", *common, "-p", "scenario:=s_shape", "-p", "run_index:=10",
+    node_processes("mwmr_control.nodes.reference_node", *common, "-p", "scenario:=s_shape",
                    domain_id=domain)
     node_processes("mwmr_control.nodes.mpc_node", *common, domain_id=domain)
     observer = node_processes("mwmr_control.nodes.observer_node", *common, domain_id=domain, name="observer_a")

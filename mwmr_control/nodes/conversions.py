@@ -7,7 +7,6 @@ Frames (REP-103/105): poses of ``base_link`` in ``odom``; odometry twists in
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
@@ -20,10 +19,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from mwmr_control.frames import NS_PER_S  # noqa: F401 - re-exported for the nodes
+from mwmr_control.frames import quaternion_to_yaw, split_stamp, stamp_ns, yaw_to_quaternion
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported for the nodes
 
 
-NS_PER_S = 1_000_000_000
 
 
 def contract_qos(lockstep: bool, depth: int = 20) -> QoSProfile:
@@ -53,23 +53,13 @@ def sensor_qos(best_effort: bool, lockstep: bool) -> QoSProfile:
 
 def stamp_to_ns(stamp: Time) -> int:
     """``builtin_interfaces/Time`` to integer nanoseconds."""
-    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+    return stamp_ns(stamp.sec, stamp.nanosec)
 
 
 def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds to ``builtin_interfaces/Time``."""
-    ns = int(ns)
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
-
-
-def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    """Planar yaw [rad] to (x, y, z, w)."""
-    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-
-
-def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
-    """Yaw [rad] of a quaternion (ZYX convention)."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    sec, nanosec = split_stamp(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 # ----------------------------------------------------------------- odometry

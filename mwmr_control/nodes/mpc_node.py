@@ -25,18 +25,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from mwmr_control.compensation import WheelLimits
-from mwmr_control.model import MecanumParams
-from mwmr_control.mpc import MpcConfig
-from mwmr_control.nodes import parameter_info as info
 from mwmr_control.nodes.conversions import (
-    DEFAULT_WHEEL_JOINTS,
     NS_PER_S,
     contract_qos,
     make_diagnostics,
@@ -46,63 +40,38 @@ from mwmr_control.nodes.conversions import (
     sensor_qos,
     twist_stamped_to_array,
 )
-from mwmr_control.nodes.params import ConfigSection, Info, install_validator
+from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
+from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
 from mwmr_control.reference import resample_horizon
 from mwmr_control.tracker import TrackingController
-from mwmr_control.validation import ConfigError
-
-TOP_LEVEL = {
-    "lockstep": (False, Info("lockstep simulation: wait for reference and estimate stamped like odometry", read_only=True)),
-    "use_estimate": (True, Info("feed the disturbance estimate forward (false: plain MPC)")),
-    "odom_timeout_s": (0.5, Info("odometry older than this [s] stops the wheels (real-time mode)", 0.01, 60.0)),
-    "reference_timeout_s": (1.0, Info("reference older than this [s] stops the wheels (real-time mode)", 0.01, 60.0)),
-    "estimate_timeout_s": (0.5, Info("estimate older than this [s] is not used (real-time mode)", 0.01, 60.0)),
-    "odom_best_effort": (False, Info("subscribe to odom best-effort (for drivers publishing so)", read_only=True)),
-    "publish_controller_commands": (False, Info("also publish Float64MultiArray for a ros2_control "
-                                                "JointGroupVelocityController on controller_commands", read_only=True)),
-}
 
 
-class MpcNode(Node):
+class MpcNode(ExplainedParameters, Node):
     """Thin adapter: parameters -> configs, messages -> arrays, core -> messages."""
 
     def __init__(self) -> None:
         super().__init__("mpc_node")
-        for name, (default, meta) in TOP_LEVEL.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=meta.description,
-                                                                       read_only=meta.read_only))
-        self.declare_parameter("wheel_joint_names", list(DEFAULT_WHEEL_JOINTS), ParameterDescriptor(
-            description="wheel joint names in the order FL, FR, RL, RR (the core's order)", read_only=True))
-        self.declare_parameter("controller_joint_names", list(DEFAULT_WHEEL_JOINTS), ParameterDescriptor(
-            description="joint order of the ros2_control controller's commands array", read_only=True))
-        self.robot_section = ConfigSection(self, "robot.", MecanumParams, MecanumParams(), info.ROBOT)
-        self.mpc_section = ConfigSection(self, "mpc.", MpcConfig, MpcConfig(), info.MPC,
-                                         skip=("state_min", "state_max"))
-        self.limits_section = ConfigSection(self, "limits.", WheelLimits, WheelLimits(), info.LIMITS)
-        self.wheel_joints = list(self.get_parameter("wheel_joint_names").value)
-        self.controller_joints = list(self.get_parameter("controller_joint_names").value)
-        if len(self.wheel_joints) != 4 or len(set(self.wheel_joints)) != 4:
-            raise ConfigError(f"wheel_joint_names = {self.wheel_joints!r} is invalid: allowed 4 distinct names")
-        if sorted(self.controller_joints) != sorted(self.wheel_joints):
-            raise ConfigError(f"controller_joint_names = {self.controller_joints!r} is invalid: allowed a "
-                              f"permutation of wheel_joint_names {self.wheel_joints!r}")
-        self._controller_order = [self.wheel_joints.index(n) for n in self.controller_joints]
-        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self.sections = declare_schema(self, MPC_NODE)
+        self.options: MpcNodeOptions = self.sections[""].build()
+        self.wheel_joints = list(self.options.wheel_joint_names)
+        self._controller_order = [self.wheel_joints.index(n) for n in self.options.controller_joint_names]
+        self.lockstep = self.options.lockstep
         self.tracker = self._build_tracker()
-        install_validator(self, [self.mpc_section, self.limits_section], self._reconfigure)
+        install_validator(self, self.sections.values(), self._reconfigure)
 
         qos = contract_qos(self.lockstep)
-        self.create_subscription(Odometry, "odom", self._on_odom,
-                                 sensor_qos(bool(self.get_parameter("odom_best_effort").value), self.lockstep))
+        self.create_subscription(Odometry, "odom", self._on_odom, sensor_qos(self.options.odom_best_effort,
+                                                                             self.lockstep))
         self.create_subscription(MultiDOFJointTrajectory, "reference/trajectory", self._on_reference, qos)
         self.create_subscription(TwistStamped, "disturbance_estimate", self._on_estimate, qos)
         self.command_pub = self.create_publisher(JointState, "wheel_commands", qos)
         self.torque_pub = self.create_publisher(JointState, "mpc/torque", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos)
         self.controller_pub = None
-        if self.get_parameter("publish_controller_commands").value:
+        if self.options.publish_controller_commands:
             self.controller_pub = self.create_publisher(Float64MultiArray, "controller_commands", qos)
+        refuse_unknown_parameters(self)
 
         self._odom: dict[int, np.ndarray] = {}
         self._references: dict[int, np.ndarray] = {}
@@ -112,20 +81,23 @@ class MpcNode(Node):
         self._last_odom_receive: float | None = None
         self._stopped = True
         self.fallbacks = 0
-        self.steps = 0
         if not self.lockstep:
             steady_timer(self, self.tracker.sample_time_s / 2.0, self._watchdog)
         self.get_logger().info(
             f"mpc_node up: {'lockstep' if self.lockstep else 'real-time'}, Np={self.tracker.mpc.config.prediction_horizon}"
             f", Nc={self.tracker.mpc.config.control_horizon}, T={self.tracker.sample_time_s} s, "
-            f"compensation {'on' if self.get_parameter('use_estimate').value else 'off'}")
+            f"compensation {'on' if self.options.use_estimate else 'off'}")
 
     # ------------------------------------------------------------ configuration
     def _build_tracker(self) -> TrackingController:
-        return TrackingController(self.mpc_section.build(), self.robot_section.build(), self.limits_section.build())
+        return TrackingController(self.sections["mpc."].build(), self.sections["robot."].build(),
+                                  self.sections["limits."].build())
 
-    def _reconfigure(self) -> None:
+    def _reconfigure(self, touched: set[str]) -> None:
         """Apply accepted live changes, keeping the controller's state."""
+        self.options = self.sections[""].build()
+        if touched == {""}:
+            return
         old = self.tracker
         new = self._build_tracker()
         new.nominal_wheel_speeds = old.nominal_wheel_speeds
@@ -173,7 +145,7 @@ class MpcNode(Node):
 
     # ------------------------------------------------------------------ control
     def _try_lockstep(self, stamp: int) -> None:
-        use_estimate = bool(self.get_parameter("use_estimate").value)
+        use_estimate = self.options.use_estimate
         if stamp not in self._odom or stamp not in self._references:
             return
         if use_estimate and stamp not in self._estimates:
@@ -197,14 +169,14 @@ class MpcNode(Node):
             return
         ref_stamp, horizon, ref_received = self._latest_reference
         ages = {"reference_age_s": now - ref_received}
-        if ages["reference_age_s"] > self.get_parameter("reference_timeout_s").value:
+        if ages["reference_age_s"] > self.options.reference_timeout_s:
             self._publish_stop(stamp, "reference is stale")
             return
         estimate = None
-        if self.get_parameter("use_estimate").value and self._latest_estimate is not None:
+        if self.options.use_estimate and self._latest_estimate is not None:
             est_stamp, est, est_received = self._latest_estimate
             ages["estimate_age_s"] = now - est_received
-            if ages["estimate_age_s"] <= self.get_parameter("estimate_timeout_s").value:
+            if ages["estimate_age_s"] <= self.options.estimate_timeout_s:
                 estimate = est
         t = self.tracker.sample_time_s
         resampled = resample_horizon(horizon, ref_stamp / NS_PER_S, t, stamp / NS_PER_S, self.tracker.horizon_length - 1)
@@ -219,14 +191,13 @@ class MpcNode(Node):
             self.tracker.reset()
             return
         self._stopped = False
-        self.steps += 1
         if not out.mpc.solved:
             self.fallbacks += 1
         self.command_pub.publish(make_joint_state(stamp, self.wheel_joints, velocity=command))
         self.torque_pub.publish(make_joint_state(stamp, self.wheel_joints, effort=out.mpc.torque))
         if self.controller_pub is not None:
             self.controller_pub.publish(Float64MultiArray(data=[float(command[i]) for i in self._controller_order]))
-        use_estimate = bool(self.get_parameter("use_estimate").value)
+        use_estimate = self.options.use_estimate
         level = DiagnosticStatus.OK
         message = "tracking, compensated" if out.compensated else "tracking, no compensation"
         if use_estimate and not out.compensated:
@@ -263,7 +234,7 @@ class MpcNode(Node):
         if self._last_odom_receive is None:
             return
         age = self._now_s() - self._last_odom_receive
-        if age > self.get_parameter("odom_timeout_s").value:
+        if age > self.options.odom_timeout_s:
             stamp = self.get_clock().now().nanoseconds
             self._publish_stop(stamp, f"odometry is stale ({age:.2f} s old)")
 

@@ -19,14 +19,10 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from mwmr_control.model import MecanumParams
-from mwmr_control.nodes import parameter_info as info
 from mwmr_control.nodes.conversions import (
-    DEFAULT_WHEEL_JOINTS,
     NS_PER_S,
     contract_qos,
     make_diagnostics,
@@ -35,45 +31,34 @@ from mwmr_control.nodes.conversions import (
     sensor_qos,
     valid_wheels,
 )
-from mwmr_control.nodes.params import ConfigSection, install_validator
+from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
+from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
-from mwmr_control.observers import OBSERVERS, make_observer
-from mwmr_control.validation import ConfigError, require_choice
+from mwmr_control.observers import make_observer
 
 MAX_GAP_S = 1.0  # a longer gap between odometry samples restarts the observer
 
 
-class ObserverNode(Node):
+class ObserverNode(ExplainedParameters, Node):
     """Thin adapter around :mod:`mwmr_control.observers`."""
 
     def __init__(self) -> None:
         super().__init__("observer_node")
-        self.declare_parameter("observer", "avpsmo", ParameterDescriptor(
-            description="avpsmo (paper), dpsmo, smdo, atsmdo, neso or none", read_only=True))
-        self.declare_parameter("lockstep", False, ParameterDescriptor(
-            description="lockstep simulation: wait for the command of the previous sample", read_only=True))
-        self.declare_parameter("wheel_joint_names", list(DEFAULT_WHEEL_JOINTS), ParameterDescriptor(
-            description="wheel joint names FL, FR, RL, RR to pick from the JointState", read_only=True))
-        self.declare_parameter("odom_best_effort", False, ParameterDescriptor(
-            description="subscribe to odom best-effort", read_only=True))
-        self.declare_parameter("wheel_timeout_s", 0.5, ParameterDescriptor(
-            description="wheel speeds older than this [s] are reported stale (real-time mode)"))
-        self.name_ = require_choice("observer", self.get_parameter("observer").value, OBSERVERS)
-        self.robot_section = ConfigSection(self, "robot.", MecanumParams, MecanumParams(), info.ROBOT)
-        config_type = OBSERVERS[self.name_][1]
-        self.section = ConfigSection(self, f"{self.name_}.", config_type, config_type(), info.OBSERVERS[self.name_])
-        self.wheel_joints = list(self.get_parameter("wheel_joint_names").value)
-        if len(self.wheel_joints) != 4:
-            raise ConfigError(f"wheel_joint_names = {self.wheel_joints!r} is invalid: allowed 4 names")
-        self.lockstep = bool(self.get_parameter("lockstep").value)
-        self.observer = make_observer(self.name_, self.robot_section.build(), self.section.build())
-        install_validator(self, [self.section], self._reconfigure)
+        # Every law's block is declared (so one file can hold them all); `observer` picks the one that runs.
+        self.sections = declare_schema(self, OBSERVER_NODE)
+        self.options: ObserverNodeOptions = self.sections[""].build()
+        self.name_ = self.options.observer
+        self.wheel_joints = list(self.options.wheel_joint_names)
+        self.lockstep = self.options.lockstep
+        self.observer = self._build_observer()
+        install_validator(self, self.sections.values(), self._reconfigure)
         qos = contract_qos(self.lockstep)
-        self.create_subscription(Odometry, "odom", self._on_odom,
-                                 sensor_qos(bool(self.get_parameter("odom_best_effort").value), self.lockstep))
+        self.create_subscription(Odometry, "odom", self._on_odom, sensor_qos(self.options.odom_best_effort,
+                                                                             self.lockstep))
         self.create_subscription(JointState, "wheel_commands", self._on_wheels, qos)
         self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos)
+        refuse_unknown_parameters(self)
         self._wheels = np.zeros(4)
         self._wheel_stamp: int | None = None
         self._wheel_received = None
@@ -82,9 +67,17 @@ class ObserverNode(Node):
         self._last_stamp: int | None = None
         self.get_logger().info(f"observer_node up: {self.name_}, {'lockstep' if self.lockstep else 'real-time'}")
 
-    def _reconfigure(self) -> None:
-        """Apply new gains; the adaptive gains and internal states restart."""
-        self.observer = make_observer(self.name_, self.robot_section.build(), self.section.build())
+    def _build_observer(self):
+        section = self.sections.get(f"{self.name_}.")
+        config = section.build() if section is not None else None
+        return make_observer(self.name_, self.sections["robot."].build(), config)
+
+    def _reconfigure(self, touched: set[str]) -> None:
+        """Apply new gains of the running law; its adaptive gains and internal states restart."""
+        self.options = self.sections[""].build()
+        if f"{self.name_}." not in touched:
+            return
+        self.observer = self._build_observer()
         self._last_stamp = None
         self.get_logger().info("parameters changed: observer restarted")
 
@@ -153,7 +146,7 @@ class ObserverNode(Node):
         if self._wheel_received is not None and not self.lockstep:
             age = (self.get_clock().now() - self._wheel_received).nanoseconds / NS_PER_S
             values["wheel_input_age_s"] = f"{age:.4f}"
-            if age > self.get_parameter("wheel_timeout_s").value:
+            if age > self.options.wheel_timeout_s:
                 level, message = DiagnosticStatus.WARN, "wheel-speed input is stale"
         for key, gains in self.observer.gains().items():
             values[key] = " ".join(f"{g:.6g}" for g in gains)

@@ -1,139 +1,244 @@
-"""ROS parameters bound to the core's config dataclasses.
+"""Node parameters generated from the config schemas (``mwmr_control.schema``).
 
-Each dataclass field becomes a parameter ``<section>.<field>`` with a
-``ParameterDescriptor`` (description with units, range for scalars,
-``read_only`` for structure). Values are validated by the dataclass itself,
-so a bad file, ``-p`` or live change gets the same message the batch tools
-give: the parameter, the value and the allowed range.
+Each described dataclass field becomes the parameter ``<prefix><field>``
+with a ``ParameterDescriptor`` built from its :class:`~mwmr_control.schema.Spec`:
+the description with its unit, a ``FloatingPointRange`` / ``IntegerRange``
+(also on number lists, where rclpy does not enforce it but
+``describe_parameters`` shows it), the choices or list length as
+``additional_constraints`` and the read-only flag. Values are validated by
+the dataclasses themselves, at start-up and on every live change, so a bad
+file, ``-p`` or ``set_parameters`` call gets the same message as the batch
+tools: the parameter, the value and the allowed range.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, fields
+import difflib
 from typing import Any, Callable, Iterable
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+    ParameterUninitializedException,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from mwmr_control.schema import NodeSchema, Spec, schema
 from mwmr_control.validation import ConfigError
 
+_ROS_TYPES = {
+    "bool": Parameter.Type.BOOL,
+    "int": Parameter.Type.INTEGER,
+    "float": Parameter.Type.DOUBLE,
+    "str": Parameter.Type.STRING,
+    "float_list": Parameter.Type.DOUBLE_ARRAY,
+    "str_list": Parameter.Type.STRING_ARRAY,
+}
 
-@dataclass(frozen=True)
-class Info:
-    """Descriptor data of one parameter: description (with units), range, read-only."""
+#: Node attribute holding ``{parameter name: Spec}`` of every schema parameter it declared.
+SPECS_ATTRIBUTE = "_mwmr_parameter_specs"
 
-    description: str
-    lower: float | None = None
-    upper: float | None = None
-    read_only: bool = False
+#: Parameters every rclpy node has, never reported as unknown.
+BUILT_IN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 
 
-def _descriptor(name: str, value: Any, info: Info) -> ParameterDescriptor:
-    desc = ParameterDescriptor(name=name, description=info.description, read_only=info.read_only)
-    if info.lower is not None and info.upper is not None:
-        if isinstance(value, bool):
-            pass
-        elif isinstance(value, int):
-            desc.integer_range = [IntegerRange(from_value=int(info.lower), to_value=int(info.upper), step=1)]
-        elif isinstance(value, float):
-            desc.floating_point_range = [FloatingPointRange(from_value=float(info.lower), to_value=float(info.upper))]
+def descriptor(name: str, spec: Spec) -> ParameterDescriptor:
+    """The ROS descriptor of one parameter, from its spec."""
+    desc = ParameterDescriptor(name=name, description=spec.full_description(), read_only=spec.read_only,
+                               type=_ROS_TYPES[spec.kind].value)
+    constraints = [f"allowed {spec.range_text()}"]
+    if spec.kind == "int":
+        desc.integer_range = [IntegerRange(from_value=int(spec.lower), to_value=int(spec.upper), step=1)]
+    elif spec.kind in ("float", "float_list"):
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.lower), to_value=float(spec.upper))]
+    if spec.nullable:
+        constraints.append("optional: leave unset for none")
+    desc.additional_constraints = "; ".join(constraints)
     return desc
 
 
-def _ros_value(value: Any) -> Any:
-    if isinstance(value, tuple):
+def to_ros(spec: Spec, value: Any) -> Any:
+    """A config value as a ROS parameter value (tuples become lists, numbers of lists floats)."""
+    if spec.kind == "float_list":
         return [float(v) for v in value]
+    if spec.kind == "str_list":
+        return [str(v) for v in value]
+    if spec.kind == "float":
+        return float(value)
     return value
 
 
-def _python_value(value: Any) -> Any:
-    if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
-        return tuple(float(v) for v in value)
+def from_ros(spec: Spec, value: Any) -> Any:
+    """A ROS parameter value as the config field wants it (lists become tuples)."""
+    if value is None:
+        return None
+    if spec.kind in ("float_list", "str_list"):
+        return tuple(value)
     return value
 
 
 class ConfigSection:
-    """One config dataclass exposed as parameters ``<prefix><field>``.
+    """One config dataclass declared as the parameters ``<prefix><field>`` of a node.
 
     Parameters
     ----------
     node : Node
     prefix : str
-        ``"mpc."`` etc. (empty for top-level parameters).
+        ``"mpc."`` etc., ``""`` for top-level options.
     config_type : type
-        A frozen dataclass validating itself in ``__post_init__``.
-    defaults : instance of ``config_type``
-    info : dict of field name to Info
-        Fields without an entry get a generic description.
-    skip : iterable of str
-        Fields not exposed (set by the node itself).
+        A frozen dataclass whose fields carry specs.
+    defaults : instance of ``config_type``, optional
+        Declared defaults (e.g. a scenario's values); the dataclass defaults
+        otherwise. Parameter files and ``-p`` override them.
     """
 
-    def __init__(self, node: Node, prefix: str, config_type: type, defaults: Any, info: dict[str, Info],
-                 skip: Iterable[str] = ()) -> None:
+    def __init__(self, node: Node, prefix: str, config_type: type, defaults: Any = None) -> None:
         self.node, self.prefix, self.config_type = node, prefix, config_type
-        self.skip = set(skip)
-        self.fields = [f for f in fields(config_type) if f.name not in self.skip]
-        self.defaults = defaults
-        for f in self.fields:
-            value = getattr(defaults, f.name)
-            if value is None:
-                continue  # optional structure (e.g. state bounds) is only set from YAML
-            meta = info.get(f.name, Info(f"{f.name} (see the config dataclass {config_type.__name__})"))
-            name = prefix + f.name
+        self.defaults = defaults if defaults is not None else config_type()
+        self.specs: dict[str, Spec] = {}
+        known = node.__dict__.setdefault(SPECS_ATTRIBUTE, {})
+        for field_name, spec, _ in schema(config_type):
+            name = prefix + field_name
+            self.specs[name] = known[name] = spec
+            value = getattr(self.defaults, field_name)
+            _coerce_override(node, name, spec)
             try:
-                node.declare_parameter(name, _ros_value(value), _descriptor(name, value, meta))
-            except (InvalidParameterValueException, ParameterException, TypeError) as exc:
-                override = getattr(node, "_parameter_overrides", {}).get(name)
-                shown = override.value if override is not None else "?"
-                if meta.lower is not None:
-                    allowed = f"[{meta.lower:g}, {meta.upper:g}]"
+                if value is None or (spec.kind == "str_list" and not value):
+                    # Empty lists and unset options cannot carry their type in the value: declare the type.
+                    node.declare_parameter(name, _ROS_TYPES[spec.kind], descriptor(name, spec))
                 else:
-                    allowed = f"a value of the type of {_ros_value(value)!r}"
-                raise ConfigError(f"{name} = {shown!r} is invalid: allowed {allowed}") from exc
+                    node.declare_parameter(name, to_ros(spec, value), descriptor(name, spec))
+            except (InvalidParameterValueException, InvalidParameterTypeException, ParameterException,
+                    TypeError) as exc:
+                override = node._parameter_overrides.get(name)  # what the file or -p gave
+                shown = override.value if override is not None else value
+                raise ConfigError(f"{name} = {shown!r} is invalid: allowed {spec.range_text()}") from exc
+        self.build()  # open ends and cross-field rules, which the descriptors cannot express
 
-    def names(self) -> list[str]:
-        return [self.prefix + f.name for f in self.fields if self.node.has_parameter(self.prefix + f.name)]
+    def names(self) -> set[str]:
+        """ROS names of this section's parameters."""
+        return set(self.specs)
 
-    def build(self, overrides: dict[str, Any] | None = None, **fixed: Any) -> Any:
-        """The config from the current parameters, with ``overrides`` (ROS names) applied."""
+    def value(self, name: str) -> Any:
+        """Current value of one parameter, as the config field wants it."""
+        try:
+            raw = self.node.get_parameter(name).value
+        except ParameterUninitializedException:
+            raw = None
+        spec = self.specs[name]
+        if raw is None:
+            return () if spec.kind == "str_list" else None
+        return from_ros(spec, raw)
+
+    def build(self, overrides: dict[str, Any] | None = None) -> Any:
+        """The config from the current parameters, with ``overrides`` (ROS names) applied first."""
         overrides = overrides or {}
-        values: dict[str, Any] = dict(fixed)
-        for f in self.fields:
-            name = self.prefix + f.name
-            if name in overrides:
-                values[f.name] = _python_value(overrides[name])
-            elif self.node.has_parameter(name):
-                values[f.name] = _python_value(self.node.get_parameter(name).value)
+        values = {}
+        for name, spec in self.specs.items():
+            values[name[len(self.prefix):]] = from_ros(spec, overrides[name]) if name in overrides else self.value(name)
         try:
             return dataclasses.replace(self.defaults, **values)
         except ConfigError as exc:
             raise ConfigError(f"{self.prefix}{exc}") from None
-        except TypeError as exc:
-            raise ConfigError(f"{self.prefix.rstrip('.')}: {exc}") from None
 
 
-def install_validator(node: Node, sections: list[ConfigSection], on_change: Callable[[], None]) -> None:
-    """Validate live changes with the dataclasses; reject with the reason; apply after accepting."""
+class ExplainedParameters:
+    """Node mixin: every refused parameter change says what is allowed.
+
+    rclpy refuses read-only changes, wrong types and out-of-range numbers
+    before any callback runs, with texts that do not say what would be
+    accepted; this adds the parameter, the value and the allowed range (and
+    that a read-only parameter is set in a parameter file at start-up).
+    """
+
+    def _apply_descriptor(self, parameter: Parameter, descriptor: ParameterDescriptor | None = None,
+                          check_read_only: bool = True) -> SetParametersResult:
+        result = super()._apply_descriptor(parameter, descriptor, check_read_only)  # type: ignore[misc]
+        spec = getattr(self, SPECS_ATTRIBUTE, {}).get(parameter.name)
+        if not result.successful and spec is not None:
+            fixed = "; it is read-only: set it in a parameter file or with -p at start-up" if spec.read_only else ""
+            result.reason = (f"{parameter.name} = {parameter.value!r} is invalid: allowed {spec.range_text()}{fixed} "
+                             f"({result.reason})")
+        return result
+
+
+def _coerce_override(node: Node, name: str, spec: Spec) -> None:
+    """Accept ``20`` for a float and ``[1, 2]`` for a float list in files and ``-p`` (rclpy would refuse the type)."""
+    override = node._parameter_overrides.get(name)
+    if override is None:
+        return
+    value = override.value
+    if spec.kind == "float" and isinstance(value, int) and not isinstance(value, bool):
+        node._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(value))
+    elif spec.kind == "float_list" and override.type_ == Parameter.Type.INTEGER_ARRAY:
+        node._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value])
+
+
+def declare_schema(node: Node, node_schema: NodeSchema, defaults: dict[str, Any] | None = None,
+                   skip: Iterable[str] = ()) -> dict[str, ConfigSection]:
+    """Declare every section of a node's schema; returns them by prefix.
+
+    Parameters
+    ----------
+    defaults : dict of prefix to config instance, optional
+        Declared defaults per section (otherwise the dataclass defaults).
+    skip : iterable of str
+        Prefixes not declared here (a node declares them itself later).
+    """
+    defaults = defaults or {}
+    skipped = set(skip)
+    return {s.prefix: ConfigSection(node, s.prefix, s.config_type, defaults.get(s.prefix))
+            for s in node_schema.sections if s.prefix not in skipped}
+
+
+def install_validator(node: Node, sections: Iterable[ConfigSection], on_change: Callable[[set[str]], None]) -> None:
+    """Validate every live change with the dataclasses; refuse with the reason; then apply.
+
+    ``on_change`` receives the set of section prefixes that changed, after the
+    new values are stored.
+    """
+    sections = list(sections)
 
     def validate(params: list[Parameter]) -> SetParametersResult:
         changed = {p.name: p.value for p in params}
         for section in sections:
-            mine = {k: v for k, v in changed.items() if k in section.names()}
+            mine = {k: v for k, v in changed.items() if k in section.specs}
             if not mine:
                 continue
-            for name, value in mine.items():
-                if isinstance(value, float) and value != value:
-                    return SetParametersResult(successful=False, reason=f"{name} = nan is invalid: allowed finite")
             try:
                 section.build(mine)
             except ConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    node.add_on_set_parameters_callback(validate)
-    node.add_post_set_parameters_callback(lambda params: on_change())
+    def applied(params: list[Parameter]) -> None:
+        names = {p.name for p in params}
+        touched = {s.prefix for s in sections if names & s.names()}
+        if touched:
+            on_change(touched)
 
+    node.add_on_set_parameters_callback(validate)
+    node.add_post_set_parameters_callback(applied)
+
+
+def refuse_unknown_parameters(node: Node) -> None:
+    """Refuse to start when a parameter file or ``-p`` names a parameter this node does not have.
+
+    A misspelt key would otherwise be ignored silently and the default used
+    (a limit of 10 instead of the file's 15). Call after every parameter,
+    QoS overrides included, has been declared.
+    """
+    declared = set(node._parameters)
+    unknown = sorted(n for n in node._parameter_overrides if n not in declared and n not in BUILT_IN_PARAMETERS)
+    if not unknown:
+        return
+    name = unknown[0]
+    close = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.5)
+    hint = f"; did you mean {close[0]}?" if close else f"; see `mwmr params {node.get_name()}`"
+    more = f" (and {len(unknown) - 1} more: {', '.join(unknown[1:4])})" if len(unknown) > 1 else ""
+    raise ConfigError(f"{name} = {node._parameter_overrides[name].value!r} is invalid: {node.get_name()} has no "
+                      f"such parameter{hint}{more}")

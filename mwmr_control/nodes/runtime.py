@@ -5,13 +5,16 @@ from __future__ import annotations
 import os
 import sys
 import threading
+from pathlib import Path
 from typing import Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from mwmr_control.share import load_yaml_mapping
 from mwmr_control.validation import ConfigError
 
 
@@ -22,7 +25,16 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
     SIGTERM (rclpy's signal handlers shut the context down) and an external
     shutdown end with code 0 and no traceback.
     """
-    rclpy.init(args=sys.argv if argv is None else argv)
+    argv = sys.argv if argv is None else argv
+    problem = params_file_problem(argv)
+    if problem is not None:
+        print(f"{name}: refusing to start: {problem}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        rclpy.init(args=argv)
+    except RCLError as exc:  # what rcl's own parser refuses (e.g. an empty list in a parameter file)
+        print(f"{name}: refusing to start: {str(exc).splitlines()[0]}", file=sys.stderr, flush=True)
+        return 2
     node = None
     code = 0
     try:
@@ -51,6 +63,19 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
         if rclpy.ok():
             rclpy.try_shutdown()
     return code
+
+
+def params_file_problem(argv: list[str]) -> str | None:
+    """One line naming the file and line of the first unreadable ``--params-file``, or None."""
+    for i, arg in enumerate(argv[:-1]):
+        if arg != "--params-file":
+            continue
+        path = argv[i + 1]
+        try:
+            load_yaml_mapping(Path(path), "parameter")
+        except ConfigError as exc:
+            return str(exc)
+    return None
 
 
 def _exit_guard(code: Callable[[], int], grace_s: float = 10.0) -> None:

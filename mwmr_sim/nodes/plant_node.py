@@ -17,15 +17,12 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 
-from mwmr_control.nodes import parameter_info as info
 from mwmr_control.nodes.conversions import (
-    DEFAULT_WHEEL_JOINTS,
     NS_PER_S,
     contract_qos,
     make_odometry,
@@ -33,57 +30,49 @@ from mwmr_control.nodes.conversions import (
     ns_to_stamp,
     valid_wheels,
 )
-from mwmr_control.nodes.params import ConfigSection
+from mwmr_control.nodes.params import (
+    ConfigSection,
+    ExplainedParameters,
+    declare_schema,
+    install_validator,
+    refuse_unknown_parameters,
+)
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
+from mwmr_sim.nodes.options import PLANT_NODE, PlantNodeOptions
 from mwmr_sim.plant import MecanumPlant, PlantConfig
 from mwmr_sim.scenario import load_scenario
 
 
-class PlantNode(Node):
+class PlantNode(ExplainedParameters, Node):
     """Wraps :class:`mwmr_sim.plant.MecanumPlant`."""
 
     def __init__(self) -> None:
         super().__init__("plant_node")
-        self.declare_parameter("scenario", "rectangle", ParameterDescriptor(
-            description="scenario name or YAML path: robot, start pose, disturbance, plant options", read_only=True))
-        self.declare_parameter("run_index", 1, ParameterDescriptor(
-            description="Monte Carlo run n_e", read_only=True,
-            integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
-        self.declare_parameter("lockstep", True, ParameterDescriptor(
-            description="wait for each command (deterministic); false: wall-clock timer", read_only=True))
-        self.declare_parameter("duration_s", 0.0, ParameterDescriptor(
-            description="simulated time [s] before exiting; 0 = the scenario's (real-time mode: run forever)",
-            read_only=True, floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
-        self.declare_parameter("expected_odom_subscribers", 2, ParameterDescriptor(
-            description="lockstep start condition: matched odom subscribers (observer + mpc [+ recorder])",
-            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
-        self.declare_parameter("wait_for_start_signal", False, ParameterDescriptor(
-            description="lockstep: also wait for a message on /sim/start (sent by mwmr sim after discovery)",
-            read_only=True))
-        self.declare_parameter("command_timeout_s", 0.5, ParameterDescriptor(
-            description="real-time mode: a command older than this [s] is replaced by zero speeds",
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
-        self.declare_parameter("wheel_joint_names", list(DEFAULT_WHEEL_JOINTS), ParameterDescriptor(
-            description="wheel joint names FL, FR, RL, RR", read_only=True))
-        scenario = load_scenario(str(self.get_parameter("scenario").value), int(self.get_parameter("run_index").value))
-        self.plant_section = ConfigSection(self, "plant.", PlantConfig, scenario.plant, info.PLANT)
+        sections = declare_schema(self, PLANT_NODE, skip=("plant.",))
+        self.options: PlantNodeOptions = sections[""].build()
+        scenario = load_scenario(self.options.scenario, self.options.run_index)
+        # The scenario's plant options are the declared defaults; a parameter file overrides them.
+        self.plant_section = ConfigSection(self, "plant.", PlantConfig, scenario.plant)
         self.scenario = scenario
         self.sample_time_s = scenario.sample_time_s
         self._step_ns = int(round(self.sample_time_s * NS_PER_S))
-        duration = float(self.get_parameter("duration_s").value) or scenario.duration_s
+        duration = self.options.duration_s or scenario.duration_s
         self.total_steps = int(round(duration / self.sample_time_s))
-        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self.lockstep = self.options.lockstep
         self.plant = MecanumPlant(scenario.robot, self.plant_section.build(), scenario.disturbance,
                                   scenario.initial_pose)
-        self.wheel_joints = list(self.get_parameter("wheel_joint_names").value)
+        self.wheel_joints = list(self.options.wheel_joint_names)
         qos = contract_qos(self.lockstep)
         self.odom_pub = self.create_publisher(Odometry, "odom", qos)
         self.disturbance_pub = self.create_publisher(TwistStamped, "sim/disturbance", qos)
         self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
         self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos)
-        self._start_signal = not bool(self.get_parameter("wait_for_start_signal").value)
+        self._start_signal = not self.options.wait_for_start_signal
         if not self._start_signal:
             self.create_subscription(Empty, "/sim/start", self._on_start, qos)
+        self._options_section = sections[""]
+        install_validator(self, [self._options_section, self.plant_section], self._reconfigure)
+        refuse_unknown_parameters(self)
         self.k = 0
         self._command = np.zeros(4)
         self._command_received_ns: int | None = None
@@ -96,6 +85,10 @@ class PlantNode(Node):
             f"plant_node up: scenario {scenario.name} run {scenario.run_index}, "
             f"{'lockstep' if self.lockstep else 'real-time'}, {self.total_steps} steps of {self.sample_time_s} s")
 
+    def _reconfigure(self, touched: set[str]) -> None:
+        """Live changes (only the command timeout is not read-only)."""
+        self.options = self._options_section.build()
+
     @property
     def stamp_ns(self) -> int:
         return self.k * self._step_ns
@@ -106,7 +99,7 @@ class PlantNode(Node):
 
     def _wait_for_peers(self) -> None:
         """Explicit discovery wait: start only when the loop's peers are matched."""
-        expected = int(self.get_parameter("expected_odom_subscribers").value)
+        expected = self.options.expected_odom_subscribers
         if self.odom_pub.get_subscription_count() < expected or self.command_sub.get_publisher_count() < 1:
             return
         if not self._start_signal:
@@ -146,7 +139,7 @@ class PlantNode(Node):
     # --------------------------------------------------------------- real time
     def _on_realtime_tick(self) -> None:
         now = self.get_clock().now().nanoseconds
-        timeout_ns = float(self.get_parameter("command_timeout_s").value) * NS_PER_S
+        timeout_ns = self.options.command_timeout_s * NS_PER_S
         if self._command_received_ns is None or now - self._command_received_ns > timeout_ns:
             self._command = np.zeros(4)
         meas = self.plant.measure()
@@ -154,8 +147,7 @@ class PlantNode(Node):
         self.disturbance_pub.publish(make_twist_stamped(now, meas.disturbance_body))
         self.plant.step(self._command, self.sample_time_s)
         self.k += 1
-        duration = float(self.get_parameter("duration_s").value)
-        if duration > 0.0 and self.k >= self.total_steps:
+        if self.options.duration_s > 0.0 and self.k >= self.total_steps:
             request_shutdown(self, 0)
 
 

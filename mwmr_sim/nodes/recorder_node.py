@@ -17,17 +17,17 @@ from __future__ import annotations
 import importlib
 import json
 import struct
-import time
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from mwmr_control.nodes.params import ExplainedParameters, declare_schema, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
 from mwmr_control.validation import ConfigError
-from mwmr_sim.mcap_io import COMPRESSION, Ros2McapWriter, message_definition
+from mwmr_sim.mcap_io import Ros2McapWriter, message_definition
+from mwmr_sim.nodes.options import RECORDER_NODE, RecorderOptions
 
 DEFAULT_EXCLUDE = ("/rosout", "/parameter_events")
 RECORDER_DEPTH = 2000
@@ -72,48 +72,31 @@ def _qos_dict(qos: QoSProfile) -> dict[str, Any]:
             "durability": name(qos.durability), "liveliness": name(qos.liveliness)}
 
 
-class RecorderNode(Node):
+class RecorderNode(ExplainedParameters, Node):
     """Writes every message of the selected topics to one MCAP file."""
 
     def __init__(self) -> None:
         super().__init__("recorder_node")
-        d = ParameterDescriptor
-        self.declare_parameter("output", "", d(description="MCAP file to write (must not exist)", read_only=True))
-        self.declare_parameter("topics", [""], d(description="topics to record; empty: every topic", read_only=True))
-        self.declare_parameter("exclude", list(DEFAULT_EXCLUDE), d(description="topics never recorded", read_only=True))
-        self.declare_parameter("compression", "zstd", d(description="chunk compression: zstd, lz4 or none",
-                                                        read_only=True))
-        self.declare_parameter("chunk_size_bytes", 256 * 1024, d(description="close a chunk at this size [bytes]",
-                                                                 read_only=True))
-        self.declare_parameter("flush_period_s", 0.5, d(description="close the open chunk at least this often [s] "
-                                                                    "(bounds loss on SIGKILL)", read_only=True))
-        self.declare_parameter("discovery_period_s", 0.2, d(description="how often new topics are looked for [s]",
-                                                            read_only=True))
-        self.declare_parameter("metadata_json", "", d(description="JSON object {name: {key: value}} stored as MCAP "
-                                                                  "metadata (scenario, parameters)", read_only=True))
-        output = str(self.get_parameter("output").value)
-        if not output:
-            raise ConfigError("output = '' is invalid: allowed a path to a new .mcap file")
-        path = Path(output)
+        options: RecorderOptions = declare_schema(self, RECORDER_NODE)[""].build()
+        refuse_unknown_parameters(self)
+        path = Path(options.output)
         if path.exists():
-            raise ConfigError(f"output = {output!r} is invalid: the file exists and is never overwritten")
-        compression = str(self.get_parameter("compression").value)
-        if compression not in COMPRESSION:
-            raise ConfigError(f"compression = {compression!r} is invalid: allowed {', '.join(COMPRESSION)}")
+            raise ConfigError(f"output = {options.output!r} is invalid: the file exists and is never overwritten")
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = Ros2McapWriter(path, compression, int(self.get_parameter("chunk_size_bytes").value))
-        metadata = str(self.get_parameter("metadata_json").value)
-        if metadata:
-            for name, values in json.loads(metadata).items():
+        self.writer = Ros2McapWriter(path, options.compression, options.chunk_size_bytes)
+        if options.metadata_json:
+            try:
+                metadata = json.loads(options.metadata_json)
+            except json.JSONDecodeError as exc:
+                raise ConfigError(f"metadata_json is invalid: allowed a JSON object ({exc.msg})") from None
+            for name, values in metadata.items():
                 self.writer.add_metadata(name, values)
-        self.wanted = {self._absolute(t) for t in self.get_parameter("topics").value if t}
-        self.exclude = {self._absolute(t) for t in self.get_parameter("exclude").value if t}
+        self.wanted = {self._absolute(t) for t in options.topics if t}
+        self.exclude = {self._absolute(t) for t in options.exclude if t}
         self._recorded: dict[str, Any] = {}
         self.received = 0
-        self._flush_period = float(self.get_parameter("flush_period_s").value)
-        self._last_flush = time.monotonic()
-        steady_timer(self, float(self.get_parameter("discovery_period_s").value), self._discover)
-        steady_timer(self, self._flush_period, self._flush)
+        steady_timer(self, options.discovery_period_s, self._discover)
+        steady_timer(self, options.flush_period_s, self._flush)
         self._discover()
         self.get_logger().info(f"recording to {path} ({'all topics' if not self.wanted else sorted(self.wanted)})")
 

@@ -14,16 +14,21 @@ import time
 from typing import Any
 
 import yaml
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from mwmr_control.frames import NS_PER_S
 from mwmr_control.nodes.conversions import ns_to_stamp
+from mwmr_control.nodes.params import ExplainedParameters, declare_schema, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
 from mwmr_control.validation import ConfigError
 from mwmr_sim.mcap_io import LogError, open_log
+from mwmr_sim.nodes.options import REPLAY_NODE, ReplayOptions
 from mwmr_sim.nodes.recorder_node import import_message_type
+
+WAIT_POLL_S = 0.01  # how often the timer looks for subscribers before playing [s]
+MIN_TIMER_S = 1e-4  # shortest re-arm of the playback timer [s]
 
 
 def qos_from_metadata(text: str) -> QoSProfile:
@@ -45,58 +50,26 @@ def qos_from_metadata(text: str) -> QoSProfile:
     return profile
 
 
-class ReplayNode(Node):
-    """Plays one MCAP file."""
+class ReplayNode(ExplainedParameters, Node):
+    """Plays one MCAP file (or rosbag2 folder), read once, from a timer that never blocks the executor."""
 
     def __init__(self) -> None:
         super().__init__("replay_node")
-        d = ParameterDescriptor
-        self.declare_parameter("input", "", d(description="MCAP file to play", read_only=True))
-        self.declare_parameter("rate", 1.0, d(description="playback speed, x real time (> 0)", read_only=True))
-        self.declare_parameter("start_offset_s", 0.0, d(description="skip messages before this [s] after the first",
-                                                        read_only=True))
-        self.declare_parameter("end_offset_s", -1.0, d(description="stop after this [s] after the first; < 0: end",
-                                                       read_only=True))
-        self.declare_parameter("topics", [""], d(description="only these topics; empty: all", read_only=True))
-        self.declare_parameter("exclude", [""], d(description="never these topics", read_only=True))
-        self.declare_parameter("remap", [""], d(description="'from:=to' topic renames", read_only=True))
-        self.declare_parameter("loop", False, d(description="play again from the start at the end", read_only=True))
-        self.declare_parameter("clock", False, d(description="publish /clock from the log times", read_only=True))
-        self.declare_parameter("wait_for_subscribers_s", 0.0, d(
-            description="wait up to this long [s] for every played topic to have a subscriber", read_only=True))
-        path = str(self.get_parameter("input").value)
-        rate = float(self.get_parameter("rate").value)
+        self.options: ReplayOptions = declare_schema(self, REPLAY_NODE)[""].build()
+        refuse_unknown_parameters(self)
+        path = self.options.input
         if not path:
-            raise ConfigError("input = '' is invalid: allowed a path to an MCAP file")
-        if not rate > 0.0:
-            raise ConfigError(f"rate = {rate!r} is invalid: allowed > 0")
+            raise ConfigError("input = '' is invalid: allowed a path to an MCAP file or rosbag2 folder")
         try:
             contents = open_log(path)
         except LogError as exc:
             raise ConfigError(str(exc)) from None
         if not contents.complete:
             self.get_logger().warn(f"{path}: {contents.describe()}; playing what is readable")
-        include = {t for t in self.get_parameter("topics").value if t}
-        exclude = {t for t in self.get_parameter("exclude").value if t}
-        remap = {}
-        for entry in self.get_parameter("remap").value:
-            if not entry:
-                continue
-            if ":=" not in entry:
-                raise ConfigError(f"remap = {entry!r} is invalid: allowed 'from:=to'")
-            src, dst = entry.split(":=", 1)
-            remap[src] = dst
-        first = min((m.log_time_ns for m in contents.messages), default=0)
-        start_ns = first + int(float(self.get_parameter("start_offset_s").value) * 1e9)
-        end_offset = float(self.get_parameter("end_offset_s").value)
-        end_ns = first + int(end_offset * 1e9) if end_offset >= 0 else None
-        self.messages = sorted(
-            (m for m in contents.messages
-             if (not include or m.topic in include) and m.topic not in exclude
-             and m.log_time_ns >= start_ns and (end_ns is None or m.log_time_ns <= end_ns)),
-            key=lambda m: m.log_time_ns)
+        self.messages = self._select(contents.messages)
+        remap = self._remap_table()
+        channel_metadata = contents.channel_metadata
         self._topic_publishers: dict[str, Any] = {}
-        qos_text = self._channel_qos(path)
         for topic in {m.topic for m in self.messages}:
             type_name = contents.channels[topic]
             try:
@@ -104,59 +77,80 @@ class ReplayNode(Node):
             except (ImportError, AttributeError, ValueError):
                 self.get_logger().warn(f"skipping {topic}: message type {type_name} is not installed")
                 continue
-            self._topic_publishers[topic] = self.create_publisher(msg_type, remap.get(topic, topic),
-                                                           qos_from_metadata(qos_text.get(topic, "")))
+            qos = qos_from_metadata(channel_metadata.get(topic, {}).get("offered_qos_profiles", ""))
+            self._topic_publishers[topic] = self.create_publisher(msg_type, remap.get(topic, topic), qos)
         self.messages = [m for m in self.messages if m.topic in self._topic_publishers]
-        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.get_parameter("clock").value else None
-        self.rate = rate
-        self.loop = bool(self.get_parameter("loop").value)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10) if self.options.clock else None
         self.published = 0
-        self._wait_s = float(self.get_parameter("wait_for_subscribers_s").value)
         self._created = time.monotonic()
-        self._timer = steady_timer(self, 0.01, self._play)
+        self._play_start: float | None = None  # monotonic time of the first message of this pass
+        self._next = 0
+        self._last_clock: int | None = None
+        self._timer = steady_timer(self, WAIT_POLL_S, self._tick)
         self.get_logger().info(f"replaying {len(self.messages)} messages on {len(self._topic_publishers)} topics "
-                               f"from {path} at {rate:g}x")
+                               f"from {path} at {self.options.rate:g}x")
 
-    @staticmethod
-    def _channel_qos(path: str) -> dict[str, str]:
-        from mcap.reader import make_reader
+    def _select(self, messages: list) -> list:
+        """The messages to play, by topic and time window, in log-time order."""
+        o = self.options
+        include, exclude = set(o.topics), set(o.exclude)
+        first = min((m.log_time_ns for m in messages), default=0)
+        start_ns = first + int(o.start_offset_s * NS_PER_S)
+        end_ns = first + int(o.end_offset_s * NS_PER_S) if o.end_offset_s >= 0 else None
+        return sorted((m for m in messages
+                       if (not include or m.topic in include) and m.topic not in exclude
+                       and m.log_time_ns >= start_ns and (end_ns is None or m.log_time_ns <= end_ns)),
+                      key=lambda m: m.log_time_ns)
 
-        try:
-            with open(path, "rb") as handle:
-                summary = make_reader(handle).get_summary()
-            return {c.topic: c.metadata.get("offered_qos_profiles", "") for c in summary.channels.values()}
-        except Exception:  # noqa: BLE001 - damaged file: defaults
-            return {}
+    def _remap_table(self) -> dict[str, str]:
+        remap = {}
+        for entry in self.options.remap:
+            if ":=" not in entry:
+                raise ConfigError(f"remap = {entry!r} is invalid: allowed 'from:=to'")
+            src, dst = entry.split(":=", 1)
+            remap[src] = dst
+        return remap
 
-    def _play(self) -> None:
-        """Runs once: plays the whole log (looping if asked), then ends the process."""
-        if self._wait_s > 0 and time.monotonic() - self._created < self._wait_s:
-            if any(p.get_subscription_count() == 0 for p in self._topic_publishers.values()):
+    def _due(self, index: int) -> float:
+        """Monotonic time at which message ``index`` of this pass is due."""
+        first = self.messages[0].log_time_ns
+        return self._play_start + (self.messages[index].log_time_ns - first) / NS_PER_S / self.options.rate
+
+    def _tick(self) -> None:
+        """Publish every message that is due, then sleep (in the timer) until the next one."""
+        if self._play_start is None:
+            waited = time.monotonic() - self._created
+            if waited < self.options.wait_for_subscribers_s and any(
+                    p.get_subscription_count() == 0 for p in self._topic_publishers.values()):
                 return
+            if not self.messages:
+                self._finish()
+                return
+            self._play_start, self._next = time.monotonic(), 0
+        now = time.monotonic()
+        while self._next < len(self.messages) and self._due(self._next) <= now:
+            self._publish(self.messages[self._next])
+            self._next += 1
+        if self._next == len(self.messages):
+            if not self.options.loop:
+                self._finish()
+                return
+            self._play_start, self._next = time.monotonic(), 0
+        delay = max(self._due(self._next) - time.monotonic(), MIN_TIMER_S)
+        self._timer.timer_period_ns = int(delay * NS_PER_S)
+        self._timer.reset()
+
+    def _publish(self, message: Any) -> None:
+        if self.clock_pub is not None and message.log_time_ns != self._last_clock:
+            self.clock_pub.publish(Clock(clock=ns_to_stamp(message.log_time_ns)))
+            self._last_clock = message.log_time_ns
+        self._topic_publishers[message.topic].publish(message.data)
+        self.published += 1
+
+    def _finish(self) -> None:
         self._timer.cancel()
-        while True:
-            self._play_once()
-            if not self.loop:
-                break
         self.get_logger().info(f"replay finished: {self.published} messages published")
         request_shutdown(self, 0)
-
-    def _play_once(self) -> None:
-        if not self.messages:
-            return
-        first = self.messages[0].log_time_ns
-        wall_start = time.monotonic()
-        last_clock = None
-        for m in self.messages:
-            due = wall_start + (m.log_time_ns - first) / 1e9 / self.rate
-            delay = due - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            if self.clock_pub is not None and m.log_time_ns != last_clock:
-                self.clock_pub.publish(Clock(clock=ns_to_stamp(m.log_time_ns)))
-                last_clock = m.log_time_ns
-            self._topic_publishers[m.topic].publish(m.data)
-            self.published += 1
 
 
 def main(args: list[str] | None = None) -> int:

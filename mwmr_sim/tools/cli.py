@@ -10,6 +10,7 @@ import importlib
 import sys
 
 COMMANDS = {
+    "params": ("mwmr_sim.tools.params", "a node's parameters (type, default, unit, range) or a complete YAML file"),
     "experiment": ("mwmr_sim.tools.experiment", "batch runs without ROS: metrics.json, CSVs, figures"),
     "sim": ("mwmr_sim.tools.sim", "start the four ROS 2 nodes as processes and run a scenario (optionally record MCAP)"),
     "record": ("mwmr_sim.tools.record", "record ROS 2 topics to an MCAP file (rosbag2 layout)"),
@@ -33,7 +34,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mwmr: unknown command {name!r}\n\n{USAGE}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
-    return int(module.main(rest) or 0)
+    try:
+        return int(module.main(rest) or 0)
+    except BrokenPipeError:  # `mwmr params mpc_node | head`: the reader left, nothing more to say
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -18,7 +18,8 @@ from typing import Any
 from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import CONTROLLERS, RunLog, run_closed_loop
 from mwmr_sim.metrics import format_table, run_metrics, summarize, write_run_csv
-from mwmr_sim.scenario import load_scenario, resolve_scenario_path
+from mwmr_control.share import resolve_scenario_path
+from mwmr_sim.scenario import load_scenario
 
 
 def parse_controllers(text: str) -> list[str]:

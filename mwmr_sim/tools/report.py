@@ -19,11 +19,13 @@ import numpy as np
 import yaml
 
 from mwmr_control.observers import OBSERVERS, make_observer, observer_config
+from mwmr_control.share import load_yaml_mapping
 from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import RunLog
 from mwmr_sim.log_decode import run_log_from_contents
 from mwmr_sim.mcap_io import LogContents, LogError, open_log
 from mwmr_sim.metrics import format_table, run_metrics, summarize, write_run_csv
+from mwmr_sim.ros_yaml import parameters_for_node
 from mwmr_sim.scenario import Scenario, load_scenario, scenario_from_mapping
 
 
@@ -44,14 +46,12 @@ def scenario_of(contents: LogContents, fallback: str | None) -> tuple[Scenario, 
 def rerun_observer(log: RunLog, config_path: Path, scenario: Scenario) -> tuple[str, np.ndarray]:
     """Run the observer of ``config_path`` over a log; returns (name, estimates (N, 3)).
 
-    The YAML is an ``observer_node`` parameter file (``observer_node:
-    ros__parameters: {observer: avpsmo, avpsmo: {...}}``) or a plain mapping
-    ``{observer: avpsmo, avpsmo: {...}}``. The call order is the node's:
+    The YAML is an ``observer_node`` parameter file (``/**:`` or
+    ``observer_node:`` with ``ros__parameters: {observer: avpsmo, avpsmo: {...}}``)
+    or a plain mapping ``{observer: avpsmo, avpsmo: {...}}``. The call order is the node's:
     pose ``z_k`` with the wheel command of the previous sample.
     """
-    data = yaml.safe_load(Path(config_path).read_text()) or {}
-    if "observer_node" in data:
-        data = data["observer_node"].get("ros__parameters", {})
+    data = parameters_for_node(load_yaml_mapping(Path(config_path), "observer"), "observer_node")
     name = str(data.get("observer", "avpsmo"))
     if name not in OBSERVERS:
         raise ConfigError(f"observer = {name!r} is invalid: allowed {', '.join(OBSERVERS)}")
