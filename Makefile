@@ -20,6 +20,7 @@ experiment-case2: setup
 bench:
 	scripts/setup.sh bench
 	.venv/bin/python benchmarks/bench_control_step.py
+	.venv/bin/python benchmarks/bench_peers.py
 	.venv/bin/python benchmarks/bench_ros_pipeline.py
 	.venv/bin/python benchmarks/bench_recorder.py
 

@@ -185,11 +185,15 @@ class DisturbanceObserver(ABC):
     ----------
     params : MecanumParams
         Nominal robot parameters (for ``B_bar``).
+    config : instance of ``config_type``, optional
+        The law's gains (the class's defaults when omitted).
     """
 
     name = "base"
+    config_type: type = NoObserverConfig
 
-    def __init__(self, params: MecanumParams) -> None:
+    def __init__(self, params: MecanumParams, config: Any = None) -> None:
+        self.config = config if config is not None else self.config_type()
         self.params = params
         self._jr = wheel_to_body_jacobian(params)
         self._z_hat: np.ndarray | None = None
@@ -197,6 +201,7 @@ class DisturbanceObserver(ABC):
         self._phi_prev = 0.0
         self.estimate_body = np.zeros(3)
         self.sliding_variable = np.zeros(3)
+        self._reset_law()
 
     @property
     def initialised(self) -> bool:
@@ -257,10 +262,7 @@ class NoObserver(DisturbanceObserver):
     """Plain MPC: ``f_hat = 0`` always."""
 
     name = "none"
-
-    def __init__(self, params: MecanumParams, config: NoObserverConfig | None = None) -> None:
-        super().__init__(params)
-        self.config = config or NoObserverConfig()
+    config_type = NoObserverConfig
 
     def update(self, pose: np.ndarray, wheel_speeds: np.ndarray, sample_time_s: float) -> np.ndarray:
         return np.zeros(3)
@@ -273,11 +275,7 @@ class AvpsmoObserver(DisturbanceObserver):
     """Adaptive variable-power sliding-mode observer, eqs. (35)-(41)."""
 
     name = "avpsmo"
-
-    def __init__(self, params: MecanumParams, config: AvpsmoConfig | None = None) -> None:
-        self.config = config or AvpsmoConfig()
-        super().__init__(params)
-        self._reset_law()
+    config_type = AvpsmoConfig
 
     def _reset_law(self) -> None:
         c = self.config
@@ -317,10 +315,7 @@ class DpsmoObserver(DisturbanceObserver):
     """Double-power sliding-mode observer of ref. [39]."""
 
     name = "dpsmo"
-
-    def __init__(self, params: MecanumParams, config: DpsmoConfig | None = None) -> None:
-        self.config = config or DpsmoConfig()
-        super().__init__(params)
+    config_type = DpsmoConfig
 
     def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
         c = self.config
@@ -334,10 +329,7 @@ class SmdoObserver(DisturbanceObserver):
     """Sliding-mode disturbance observer of ref. [42]: ``L = K1 s + K2 sat(s)``."""
 
     name = "smdo"
-
-    def __init__(self, params: MecanumParams, config: SmdoConfig | None = None) -> None:
-        self.config = config or SmdoConfig()
-        super().__init__(params)
+    config_type = SmdoConfig
 
     def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
         c = self.config
@@ -366,11 +358,7 @@ class AtsmdoObserver(DisturbanceObserver):
     """
 
     name = "atsmdo"
-
-    def __init__(self, params: MecanumParams, config: AtsmdoConfig | None = None) -> None:
-        self.config = config or AtsmdoConfig()
-        super().__init__(params)
-        self._reset_law()
+    config_type = AtsmdoConfig
 
     def _reset_law(self) -> None:
         self._e_prev = np.zeros(3)
@@ -397,10 +385,7 @@ class NesoObserver(DisturbanceObserver):
     """New extended-state observer of ref. [45]: ``L = g(e) / epsilon``."""
 
     name = "neso"
-
-    def __init__(self, params: MecanumParams, config: NesoConfig | None = None) -> None:
-        self.config = config or NesoConfig()
-        super().__init__(params)
+    config_type = NesoConfig
 
     def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
         c = self.config
@@ -413,12 +398,8 @@ class NesoObserver(DisturbanceObserver):
 
 
 OBSERVERS: dict[str, tuple[type[DisturbanceObserver], type]] = {
-    "none": (NoObserver, NoObserverConfig),
-    "avpsmo": (AvpsmoObserver, AvpsmoConfig),
-    "dpsmo": (DpsmoObserver, DpsmoConfig),
-    "smdo": (SmdoObserver, SmdoConfig),
-    "atsmdo": (AtsmdoObserver, AtsmdoConfig),
-    "neso": (NesoObserver, NesoConfig),
+    cls.name: (cls, cls.config_type)
+    for cls in (NoObserver, AvpsmoObserver, DpsmoObserver, SmdoObserver, AtsmdoObserver, NesoObserver)
 }
 
 def observer_config(name: str, values: Mapping[str, Any] | None = None) -> Any:

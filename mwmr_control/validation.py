@@ -71,11 +71,6 @@ def require_positive(name: str, value: Any, upper: float | None = None) -> float
     return require_range(name, value, 0.0, upper, lower_open=True)
 
 
-def require_non_negative(name: str, value: Any, upper: float | None = None) -> float:
-    """Check ``0 <= value <= upper``."""
-    return require_range(name, value, 0.0, upper)
-
-
 def require_int_range(name: str, value: Any, lower: int, upper: int) -> int:
     """Check that ``value`` is an integer with ``lower <= value <= upper``."""
     if isinstance(value, bool) or not isinstance(value, (int,)) and not (

@@ -21,6 +21,7 @@ a rosbag2 bag folder (``metadata.yaml`` and split files) is read by
 
 from __future__ import annotations
 
+import importlib
 import io
 import os
 import re
@@ -98,6 +99,12 @@ def _field_types(package: str, text: str) -> list[tuple[str, str]]:
         else:
             out.append((package, base))
     return out
+
+
+def import_message_type(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (needs the message package installed, not rclpy)."""
+    package, name = _normalise(type_name)
+    return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
 def message_definition(type_name: str) -> str:

@@ -14,7 +14,6 @@ overwritten.
 
 from __future__ import annotations
 
-import importlib
 import json
 import struct
 from pathlib import Path
@@ -26,17 +25,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
 from mwmr_control.validation import ConfigError
-from mwmr_sim.mcap_io import Ros2McapWriter, message_definition
+from mwmr_sim.mcap_io import Ros2McapWriter, import_message_type, message_definition
 from mwmr_sim.nodes.options import RECORDER_NODE, RecorderOptions
 
 DEFAULT_EXCLUDE = ("/rosout", "/parameter_events")
 RECORDER_DEPTH = 2000
-
-
-def import_message_type(type_name: str) -> Any:
-    """The Python class of ``pkg/msg/Type``."""
-    package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 def stamp_reader(definition: str):

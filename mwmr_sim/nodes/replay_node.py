@@ -23,9 +23,8 @@ from mwmr_control.nodes.conversions import ns_to_stamp
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
 from mwmr_control.validation import ConfigError
-from mwmr_sim.mcap_io import LogError, open_log
+from mwmr_sim.mcap_io import LogError, import_message_type, open_log
 from mwmr_sim.nodes.options import REPLAY_NODE, ReplayOptions
-from mwmr_sim.nodes.recorder_node import import_message_type
 
 WAIT_POLL_S = 0.01  # how often the timer looks for subscribers before playing [s]
 MIN_TIMER_S = 1e-4  # shortest re-arm of the playback timer [s]
