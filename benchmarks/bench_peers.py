@@ -79,7 +79,6 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from mwmr_control import mpc as mpc_module  # noqa: E402
 from mwmr_control.mpc import ModelPredictiveController, MpcConfig  # noqa: E402
 from mwmr_control.observers import make_observer  # noqa: E402
 from mwmr_control.tracker import TrackingController  # noqa: E402
@@ -463,7 +462,7 @@ def main() -> int:
           f"the first call of every pass is left out)")
     print()
     ours_du = timings[0].du0[0]
-    print(f"set-up, first call (round 1) and agreement of du_0 over all steps and rounds:")
+    print("set-up, first call (round 1) and agreement of du_0 over all steps and rounds:")
     for timing in timings:
         line = (f"  {timing.name:<46} set-up {timing.setup_s * 1e3:6.1f} ms, first call "
                 f"{timing.first_call_s * 1e3:5.1f} ms, failures {timing.failures}")

@@ -25,7 +25,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from mwmr_control.frames import NS_PER_S, quaternion_to_yaw, split_stamp, stamp_ns, wrap_angle, yaw_to_quaternion
+from mwmr_control.frames import quaternion_to_yaw, split_stamp, stamp_ns, wrap_angle, yaw_to_quaternion
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS
 
 

@@ -174,7 +174,7 @@ class MpcNode(ExplainedParameters, Node):
             return
         estimate = None
         if self.options.use_estimate and self._latest_estimate is not None:
-            est_stamp, est, est_received = self._latest_estimate
+            _, est, est_received = self._latest_estimate
             ages["estimate_age_s"] = now - est_received
             if ages["estimate_age_s"] <= self.options.estimate_timeout_s:
                 estimate = est

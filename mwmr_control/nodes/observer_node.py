@@ -60,7 +60,6 @@ class ObserverNode(ExplainedParameters, Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos)
         refuse_unknown_parameters(self)
         self._wheels = np.zeros(4)
-        self._wheel_stamp: int | None = None
         self._wheel_received = None
         self._commands: dict[int, np.ndarray] = {}
         self._pending: dict[int, np.ndarray] = {}
@@ -86,7 +85,7 @@ class ObserverNode(ExplainedParameters, Node):
         if parsed is None:
             return
         stamp, wheels = parsed
-        self._wheels, self._wheel_stamp = wheels, stamp
+        self._wheels = wheels
         self._wheel_received = self.get_clock().now()
         if self.lockstep:
             self._commands[stamp] = wheels

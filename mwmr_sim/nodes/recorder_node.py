@@ -28,7 +28,6 @@ from mwmr_control.validation import ConfigError
 from mwmr_sim.mcap_io import Ros2McapWriter, import_message_type, message_definition
 from mwmr_sim.nodes.options import RECORDER_NODE, RecorderOptions
 
-DEFAULT_EXCLUDE = ("/rosout", "/parameter_events")
 RECORDER_DEPTH = 2000
 
 
@@ -87,7 +86,6 @@ class RecorderNode(ExplainedParameters, Node):
         self.wanted = {self._absolute(t) for t in options.topics if t}
         self.exclude = {self._absolute(t) for t in options.exclude if t}
         self._recorded: dict[str, Any] = {}
-        self.received = 0
         steady_timer(self, options.discovery_period_s, self._discover)
         steady_timer(self, options.flush_period_s, self._flush)
         self._discover()
@@ -128,7 +126,6 @@ class RecorderNode(ExplainedParameters, Node):
             log_time = self.get_clock().now().nanoseconds
             publish_time = read_stamp(data) if read_stamp is not None else None
             self.writer.write(channel, data, log_time, publish_time if publish_time is not None else log_time)
-            self.received += 1
 
         self._recorded[topic] = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self.get_logger().info(f"recording {topic} [{type_name}]")

@@ -20,7 +20,6 @@ import the layout config/foxglove/mwmr_layout.json.
 from __future__ import annotations
 
 import argparse
-import importlib
 import signal
 import sys
 import threading
