@@ -11,23 +11,69 @@
     lockstep: false
     # feed the disturbance estimate forward (false: plain MPC)
     use_estimate: true
-    # real-time mode: odometry older than this stops the wheels [s]; [0.01, 60]
-    odom_timeout_s: 0.5
-    # real-time mode: a reference older than this stops the wheels [s]; [0.01, 60]
-    reference_timeout_s: 1.0
-    # real-time mode: an estimate older than this is not fed forward [s]; [0.01, 60]
-    estimate_timeout_s: 0.5
-    # subscribe to odom best-effort (for drivers publishing so); read-only
-    odom_best_effort: false
+    # configure and activate at start-up (false: wait for a lifecycle manager: configure, then activate); read-
+    #   only
+    autostart: true
+    # what the command outputs carry while not active: zeros (every T/2) or nothing; one of zeros, nothing
+    inactive_output: zeros
+    # publish sensor_msgs/JointState wheel speeds on wheel_commands; read-only
+    publish_wheel_commands: true
     # also publish std_msgs/Float64MultiArray on controller_commands for a ros2_control
     #   JointGroupVelocityController, in controller_joint_names order; read-only
     publish_controller_commands: false
+    # also publish the final command as a body twist J_r w on cmd_vel (mecanum_drive_controller, Ridgeback-style
+    #   bases): none, twist_stamped or twist; one of none, twist_stamped, twist; read-only
+    twist_output: none
     # wheel joint names in the core's order front-left, front-right, rear-left, rear-right; a list of 4 names;
     #   read-only
     wheel_joint_names: [front_left_wheel_joint, front_right_wheel_joint, rear_left_wheel_joint, rear_right_wheel_joint]
     # joint order of the controller_commands array (a permutation of wheel_joint_names); a list of 4 names;
     #   read-only
     controller_joint_names: [front_left_wheel_joint, front_right_wheel_joint, rear_left_wheel_joint, rear_right_wheel_joint]
+    # frame of the poses (odometry header, reference); inputs in another frame are refused; read-only
+    odom_frame: odom
+    # body frame (odometry child frame, estimates, twist output); inputs in another frame are refused; read-only
+    base_frame: base_link
+    # hardware_id of the /diagnostics statuses (name your base); read-only
+    hardware_id: mwmr
+    # period of the /diagnostics summary [s]; [0.1, 60]; read-only
+    diagnostics_period_s: 1.0
+    # publish mpc/torque (the QP's u) and mpc/status (reason, solver status and times) at every control step,
+    #   for logs and reports; read-only
+    publish_step_status: true
+    # no accepted odometry for this long brakes the wheels to zero; older stamps are refused [s]; [0.01, 60]
+    odom_timeout_s: 0.5
+    # no accepted reference for this long brakes the wheels to zero; older stamps are refused [s]; [0.01, 60]
+    reference_timeout_s: 1.0
+    # an estimate older than this is not fed forward [s]; [0.01, 60]
+    estimate_timeout_s: 0.5
+    # observer: wheel speeds older than this stop the estimate [s]; [0.01, 60]
+    wheel_timeout_s: 0.5
+    # stamps ahead of now by more than this are refused (clock offset between machines) [s]; [0, 10]
+    stamp_future_tolerance_s: 0.2
+    # largest plausible |x| or |y| of a pose in the odom frame [m]; [1, 1e7]
+    max_position_m: 10000.0
+    # a pose may move at most this times the base's top speed (r w_max) in the elapsed time, plus the margins
+    #   [1]; [1, 100]
+    jump_speed_factor: 2.0
+    # position margin of the pose-jump check [m]; [0, 100]
+    pose_jump_margin_m: 0.3
+    # heading margin of the pose-jump check [rad]; [0, 3.14159]
+    yaw_jump_margin_rad: 0.3
+    # after a jump, this many consecutive mutually consistent odometry samples are accepted as a new pose track
+    #   (localisation correction) [samples]; an integer in [1, 1000]
+    relocalise_after_samples: 3
+    # largest | |q| - 1 | of an accepted orientation [1]; [1e-6, 0.5]
+    quaternion_norm_tolerance: 0.01
+    # a reference faster than this times the base's top speed (or yaw rate) is refused [1]; [1, 100]
+    reference_speed_factor: 1.5
+    # largest time_from_start spacing between reference points [s]; [0.001, 60]
+    max_reference_spacing_s: 1.0
+    # an estimate whose compensation J_v f_hat exceeds this times max_wheel_speed_rad_s is refused [1]; [0.1,
+    #   100]
+    estimate_limit_factor: 1.5
+    # measured wheel speeds beyond this times max_wheel_speed_rad_s are refused [1]; [1, 100]
+    wheel_speed_factor: 1.5
     robot:
       # wheel radius r (paper: 0.05) [m]; (0, 1]; read-only
       wheel_radius_m: 0.05
@@ -91,6 +137,9 @@
       # largest commanded |wheel speed|, all wheels scaled together (ours: 1 m/s at r = 0.05 m, five times the
       #   paper's reference speeds) [rad/s]; (0, 10000]
       max_wheel_speed_rad_s: 20.0
-      # largest |wheel speed change| per second, the change scaled as a vector (ours: 1 m/s^2 at the rim)
-      #   [rad/s^2]; (0, 1e6]
+      # largest |wheel speed change| per second of elapsed time, the change scaled as a vector (ours: 1 m/s^2 at
+      #   the rim); stops ramp down at this rate [rad/s^2]; (0, 1e6]
       max_wheel_acceleration_rad_s2: 20.0
+      # how the wheels stop when the controller cannot vouch for its command: ramp (down at the acceleration
+      #   limit) or immediate (zero at once); one of ramp, immediate
+      stop_mode: ramp

@@ -27,8 +27,11 @@ class WheelLimits:
         20.0, "largest commanded |wheel speed|, all wheels scaled together (ours: 1 m/s at r = 0.05 m, five times "
         "the paper's reference speeds)", "rad/s", lower=0.0, upper=1e4, lower_open=True)
     max_wheel_acceleration_rad_s2: float = param(
-        20.0, "largest |wheel speed change| per second, the change scaled as a vector (ours: 1 m/s^2 at the rim)",
-        "rad/s^2", lower=0.0, upper=1e6, lower_open=True)
+        20.0, "largest |wheel speed change| per second of elapsed time, the change scaled as a vector (ours: "
+        "1 m/s^2 at the rim); stops ramp down at this rate", "rad/s^2", lower=0.0, upper=1e6, lower_open=True)
+    stop_mode: str = param("ramp", "how the wheels stop when the controller cannot vouch for its command: ramp "
+                           "(down at the acceleration limit) or immediate (zero at once)",
+                           choices=("ramp", "immediate"))
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -72,30 +75,56 @@ class LimitedCommand:
         return self.speed_scale < 1.0 or self.acceleration_scale < 1.0
 
 
+def _scale_into(vector: np.ndarray, bound: float) -> tuple[np.ndarray, float]:
+    """``vector`` scaled as a whole so that ``max |entry| <= bound``; returns it and the factor."""
+    peak = float(np.max(np.abs(vector)))
+    scale = 1.0 if peak <= bound else bound / peak
+    return vector * scale, scale
+
+
 def limit_wheel_command(
-    wheel_speeds: np.ndarray, previous: np.ndarray, limits: WheelLimits, sample_time_s: float
+    wheel_speeds: np.ndarray, previous: np.ndarray, limits: WheelLimits, elapsed_s: float
 ) -> LimitedCommand:
     """Scale a command into the speed limit, then its change into the acceleration limit.
 
-    Both steps scale vectors (never single wheels). The result is a convex
-    combination of ``previous`` (assumed within the speed limit) and the
-    speed-limited target, so it obeys both limits and, when both inputs
-    satisfy the coupling constraint, so does it.
+    Both steps scale vectors (never single wheels), so the direction of
+    motion and the coupling constraint survive. The acceleration limit is
+    per second of elapsed time: the change may be at most
+    ``max_wheel_acceleration_rad_s2 * elapsed_s``, whatever the rate at which
+    commands are made. A speed limit lowered since ``previous`` applies at
+    once (the result is scaled into it again): the speed limit wins.
 
     Parameters
     ----------
     wheel_speeds, previous : numpy.ndarray, shape (4,)
         Wanted command and last sent command [rad/s].
     limits : WheelLimits
-    sample_time_s : float
-        ``T`` [s].
+    elapsed_s : float
+        Time since ``previous`` was sent [s] (the sample time in simulation).
     """
-    w = np.asarray(wheel_speeds, dtype=float)
-    peak = float(np.max(np.abs(w)))
-    speed_scale = 1.0 if peak <= limits.max_wheel_speed_rad_s else limits.max_wheel_speed_rad_s / peak
-    target = w * speed_scale
+    target, speed_scale = _scale_into(np.asarray(wheel_speeds, dtype=float), limits.max_wheel_speed_rad_s)
     change = target - previous
-    max_change = limits.max_wheel_acceleration_rad_s2 * sample_time_s
+    max_change = limits.max_wheel_acceleration_rad_s2 * max(0.0, float(elapsed_s))
     change_peak = float(np.max(np.abs(change)))
     accel_scale = 1.0 if change_peak <= max_change else max_change / change_peak
-    return LimitedCommand(previous + accel_scale * change, speed_scale, accel_scale)
+    command, final_scale = _scale_into(previous + accel_scale * change, limits.max_wheel_speed_rad_s)
+    return LimitedCommand(command, speed_scale * final_scale, accel_scale)
+
+
+def brake_toward_zero(previous: np.ndarray, limits: WheelLimits, elapsed_s: float) -> np.ndarray:
+    """The next command of a stop (4,) [rad/s]: toward zero at the acceleration limit, or zero at once.
+
+    ``limits.stop_mode`` ``ramp`` scales the whole vector down by at most
+    ``max_wheel_acceleration_rad_s2 * elapsed_s`` (so the wheels keep their
+    proportions and the base its direction while it slows); ``immediate``
+    returns zeros. Either way the result is within the speed limit.
+    """
+    previous = np.asarray(previous, dtype=float)
+    if limits.stop_mode == "immediate":
+        return np.zeros(4)
+    peak = float(np.max(np.abs(previous)))
+    step = limits.max_wheel_acceleration_rad_s2 * max(0.0, float(elapsed_s))
+    if peak <= step or peak == 0.0:
+        return np.zeros(4)
+    braked, _ = _scale_into(previous * ((peak - step) / peak), limits.max_wheel_speed_rad_s)
+    return braked

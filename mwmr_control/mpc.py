@@ -16,9 +16,11 @@ its third block of ``h`` is ``u_max - U_{k-1}`` (DESIGN.md §4).
 
 OSQP is set up once; each step updates ``P`` values, ``q``, the bounds and,
 with state bounds, the ``Z`` block of ``A``, and warm-starts from the shifted
-previous solution. The solver status is checked every step; on failure the
-controller holds the previous input (``du = 0``), which satisfies every input
-bound, and reports it.
+previous solution. The solver status is checked every step. A failed solve
+is reported (``solved`` False) and the problem is rebuilt from scratch at
+the next step, never reused: a workspace that once held bad data cannot
+poison later steps. The tracker then brakes the wheels (it never holds a
+torque that would integrate into a runaway).
 """
 
 from __future__ import annotations
@@ -315,11 +317,15 @@ class ModelPredictiveController:
         # that a +pi/-pi crossing is a small error, not 2 pi.
         ref = reference[1:].copy()
         ref[:, 2] = state[2] + wrap_angle(ref[:, 2] - state[2])
-        x_free, z = self.prediction_matrices(state, reference, wheel_speeds)
-        qz = z * self._q_bar[:, None]
-        p_dense = 2.0 * (z.T @ qz)
-        p_dense[self._diag] += 2.0 * self._p_bar
-        q = 2.0 * qz.T @ (x_free - ref.reshape(-1))
+        with np.errstate(all="ignore"):  # absurd finite inputs overflow here; caught just below
+            x_free, z = self.prediction_matrices(state, reference, wheel_speeds)
+            qz = z * self._q_bar[:, None]
+            p_dense = 2.0 * (z.T @ qz)
+            p_dense[self._diag] += 2.0 * self._p_bar
+            q = 2.0 * qz.T @ (x_free - ref.reshape(-1))
+        if not (np.all(np.isfinite(p_dense)) and np.all(np.isfinite(q))):
+            # Never hand OSQP non-finite data: it would keep the broken factorisation.
+            return self._fallback("fallback: non-finite QP data", started, state)
         u_stack = np.tile(self.previous_torque, self._nc)
         lower = [self._u_lo - u_stack, self._du_lo]
         upper = [self._u_hi - u_stack, self._du_hi]
@@ -364,14 +370,12 @@ class ModelPredictiveController:
         )
 
     def _fallback(self, reason: str, started: float, state: np.ndarray, info: object | None = None) -> MpcResult:
-        """Hold the previous input (``du = 0``): inside every input bound."""
-        torque = np.clip(self.previous_torque, self._u_lo[:INPUT_SIZE], self._u_hi[:INPUT_SIZE])
-        du = torque - self.previous_torque
-        self.previous_torque = torque
-        self._previous_plan = None
+        """No usable solution: forget the workspace (rebuilt next step), the plan and the torque."""
+        self._solver = None
+        self.reset()
         return MpcResult(
-            torque=torque,
-            torque_rate=du,
+            torque=np.zeros(INPUT_SIZE),
+            torque_rate=np.zeros(INPUT_SIZE),
             status=reason,
             solved=False,
             solve_time_s=float(getattr(info, "solve_time", 0.0)) if info is not None else 0.0,

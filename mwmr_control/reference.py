@@ -255,41 +255,45 @@ def load_reference_file(name_or_path: str | Path) -> tuple[ReferenceTrajectory, 
     return reference_from_scenario(source, path.parent), sample_time
 
 
-def resample_horizon(
-    horizon: np.ndarray, horizon_start_s: float, spacing_s: float, start_s: float, steps: int
-) -> np.ndarray:
-    """Reference states at ``start_s + j spacing_s``, ``j = 0..steps``, from a received horizon.
+def resample_horizon(times_s: np.ndarray, states: np.ndarray, offset_s: float, steps: int,
+                     sample_time_s: float) -> np.ndarray:
+    """Reference states at ``offset_s + j T``, ``j = 0..steps``, from a received horizon.
 
-    Used in real-time mode, where odometry and the reference are not
-    sampled at the same instants. Poses and velocities are interpolated
-    linearly between points (headings unwrapped); beyond the last point the
-    last pose moves on with the last velocity.
+    The received points are at ``times_s`` after the horizon's stamp (its
+    ``time_from_start``, any strictly increasing spacing); ``offset_s`` is the
+    query time after that stamp (the odometry time in real-time mode). Poses
+    and velocities are interpolated linearly between points (headings
+    unwrapped first); before the first point and beyond the last, the pose
+    moves on with that point's velocity. Points on the grid (within 1 ns)
+    are returned unchanged, so lockstep runs use the published states bit
+    for bit.
 
     Parameters
     ----------
-    horizon : numpy.ndarray, shape (M, 6)
-        States at ``horizon_start_s + i spacing_s``.
-    horizon_start_s, start_s : float
-        Times [s] (same clock).
-    spacing_s : float
-        Sample spacing [s] of both.
+    times_s : numpy.ndarray, shape (M,)
+    states : numpy.ndarray, shape (M, 6)
+        ``(x, y, phi, x_dot, y_dot, phi_dot)`` in odom axes.
+    offset_s : float
+        [s] after the stamp.
     steps : int
-        Output has ``steps + 1`` rows.
+        The result has ``steps + 1`` rows.
+    sample_time_s : float
+        ``T`` [s].
     """
-    h = np.asarray(horizon, dtype=float).copy()
+    times = np.asarray(times_s, dtype=float)
+    h = np.asarray(states, dtype=float).copy()
     h[:, 2] = np.unwrap(h[:, 2])
-    offsets = (start_s - horizon_start_s) / spacing_s + np.arange(steps + 1)
+    query = offset_s + sample_time_s * np.arange(steps + 1)
+    if len(times) >= steps + 1 and np.allclose(times[: steps + 1], query, rtol=0.0, atol=BOUNDARY_TOLERANCE_S):
+        return h[: steps + 1].copy()  # on the grid (lockstep): the published states as they are
     out = np.empty((steps + 1, 6))
-    last = len(h) - 1
-    for j, pos in enumerate(offsets):
-        if pos <= 0.0:
-            out[j] = h[0]
-            out[j, :3] = h[0, :3] + pos * spacing_s * h[0, 3:]
-        elif pos >= last:
-            out[j] = h[last]
-            out[j, :3] = h[last, :3] + (pos - last) * spacing_s * h[last, 3:]
-        else:
-            i = int(pos)
-            frac = pos - i
-            out[j] = (1.0 - frac) * h[i] + frac * h[i + 1]
+    for col in range(6):
+        out[:, col] = np.interp(query, times, h[:, col])
+    before, after = query < times[0], query > times[-1]
+    if before.any():
+        out[before, :3] = h[0, :3] + (query[before] - times[0])[:, None] * h[0, 3:]
+        out[before, 3:] = h[0, 3:]
+    if after.any():
+        out[after, :3] = h[-1, :3] + (query[after] - times[-1])[:, None] * h[-1, 3:]
+        out[after, 3:] = h[-1, 3:]
     return out

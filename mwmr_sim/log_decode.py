@@ -22,6 +22,9 @@ from mwmr_sim.mcap_io import LogContents
 
 
 
+STEP_STATUS_TOPIC = "/mpc/status"
+
+
 def make_decoder(contents: LogContents) -> Callable[[str, bytes], Any]:
     """``decode(type_name, data)`` for the types the log defines."""
     factory = DecoderFactory()
@@ -95,6 +98,19 @@ def _wheels(names: tuple[str, ...], field: str) -> Callable[[Any], list[float]]:
     return extract
 
 
+def step_status(contents: LogContents, decode: Callable) -> dict[int, dict[str, str]]:
+    """The MPC's per-step status (``/mpc/status``: reason, solver status and times) by odometry stamp."""
+    out: dict[int, dict[str, str]] = {}
+    for m in contents.messages:
+        if m.topic != STEP_STATUS_TOPIC:
+            continue
+        for status in decode(m.type_name, m.data).status:
+            values = {kv.key: kv.value for kv in status.values}
+            if "stamp_ns" in values and "solve_time_ms" in values:
+                out[int(values["stamp_ns"])] = values
+    return out
+
+
 def run_log_from_contents(contents: LogContents, controller: str, scenario_name: str, run_index: int,
                           wheel_joints: tuple[str, ...] = DEFAULT_WHEEL_JOINTS) -> RunLog:
     """Reassemble a :class:`RunLog` from a log of the four-node system.
@@ -142,22 +158,14 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
     solve = np.zeros(n)
     step = np.zeros(n)
     solved = np.ones(n, dtype=bool)
-    diag: dict[int, dict[str, str]] = {}
-    for m in contents.messages:
-        if m.topic != "/diagnostics":
-            continue
-        msg = decode(m.type_name, m.data)
-        for status in msg.status:
-            if status.name == "mwmr/mpc":
-                values = {kv.key: kv.value for kv in status.values}
-                if "stamp_ns" in values and "solve_time_ms" in values:
-                    diag[int(values["stamp_ns"])] = values
+    steps = step_status(contents, decode)
     for i, s in enumerate(stamps):
-        values = diag.get(int(s))
+        values = steps.get(int(s))
         if values:
             solve[i] = float(values["solve_time_ms"]) * 1e-3
             step[i] = float(values.get("step_time_ms", 0.0)) * 1e-3
-            solved[i] = not values.get("solver_status", "").startswith("fallback")
+            solved[i] = values.get("reason") != "solver_failed" and \
+                not values.get("solver_status", "").startswith("fallback")
     t0 = stamps[0]
     return RunLog(
         controller=controller,

@@ -92,7 +92,7 @@ def test_state_bounds_hold_in_the_prediction():
     assert np.all(result.predicted_states[:, 3] <= 0.05 + 1e-5)
 
 
-def test_infeasible_problem_falls_back_within_bounds():
+def test_infeasible_problem_reports_failure_and_rebuilds():
     # Forward speed forced into [1, 2] m/s but the torque rate allows almost nothing: infeasible.
     config = MpcConfig(state_min=(-10, -10, -10, 1.0, -10, -10), state_max=(10, 10, 10, 2.0, 10, 10),
                        torque_rate_min_n_m=(-1e-3,) * 4, torque_rate_max_n_m=(1e-3,) * 4)
@@ -101,8 +101,20 @@ def test_infeasible_problem_falls_back_within_bounds():
     result = mpc.step(np.zeros(6), reference_line(config.prediction_horizon))
     assert not result.solved
     assert result.status.startswith("fallback")
-    np.testing.assert_allclose(result.torque, [0.001, 0.0, 0.0, 0.0])
-    assert mpc.failures == 1
+    np.testing.assert_allclose(result.torque, np.zeros(4))  # nothing held: the tracker brakes
+    assert mpc.failures == 1 and mpc._solver is None  # rebuilt from scratch at the next step
+
+
+def test_a_poisoned_problem_does_not_outlive_its_step():
+    """A finite but absurd reference (yaw rate 1e200) once broke the OSQP workspace for good."""
+    mpc = ModelPredictiveController(MpcConfig(), P)
+    clean = reference_line(5)
+    assert mpc.step(np.zeros(6), clean).solved
+    absurd = clean.copy()
+    absurd[3, 5] = 1e200
+    assert not mpc.step(np.zeros(6), absurd).solved
+    for _ in range(3):
+        assert mpc.step(np.zeros(6), clean).solved
 
 
 def test_non_finite_state_never_reaches_the_output():

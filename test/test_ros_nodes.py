@@ -45,7 +45,7 @@ class ScriptedPeers:
         self.commands: list[tuple[float, np.ndarray]] = []
         self.diagnostics: list[dict] = []
         node.create_subscription(JointState, "wheel_commands", self._on_command, qos)
-        node.create_subscription(DiagnosticArray, "diagnostics", self._on_diag, qos)
+        node.create_subscription(DiagnosticArray, "mpc/status", self._on_diag, qos)
         self.reference = load_scenario("rectangle").reference
         self.send_odom = True
         self.send_estimate = True
@@ -93,15 +93,19 @@ def test_mpc_node_answers_with_bounded_commands_and_stops_when_odometry_stops(no
     assert np.max(np.abs(commands)) <= 20.0 + 1e-9
     assert np.max(np.abs(coupling_residual(commands))) <= 1e-9
     assert np.max(np.abs(commands[-5:])) > 0.1  # really tracking, not stopped
-    assert any(d.get("compensation") == "on" for d in peers.diagnostics if d["name"] == "mwmr/mpc")
-    # Odometry stops: zero speeds within the timeout (0.5 s) plus one watchdog period (0.05 s).
+    assert any(d.get("compensation") == "on" for d in peers.diagnostics if d["name"] == "mpc_node: step")
+    # Odometry stops: braking starts within the timeout (0.5 s) plus one watchdog period (0.05 s) and
+    # ramps down at the acceleration limit (20 rad/s^2) to zero.
     peers.send_odom = False
     stopped_at = peers.last_odom
+    moving = float(np.max(np.abs(commands[-1])))
     assert probe.spin_until(
         lambda: any(t > stopped_at and np.all(c == 0.0) for t, c in peers.commands), 5.0)
+    first_brake = min(t for t, c in peers.commands if t > stopped_at + 0.4)
     first_zero = min(t for t, c in peers.commands if t > stopped_at and np.all(c == 0.0))
-    assert first_zero - stopped_at <= 0.5 + 0.05 + 0.25  # 0.25 s allowance for DDS and scheduling
-    assert probe.spin_until(lambda: any("odometry is stale" in d["message"] for d in peers.diagnostics), 5.0)
+    assert first_brake - stopped_at <= 0.5 + 0.05 + 0.25  # 0.25 s allowance for DDS and scheduling
+    assert first_zero - stopped_at <= 0.5 + moving / 20.0 + 0.05 + 0.25
+    assert probe.spin_until(lambda: any(d.get("reason") == "odom_stale" for d in peers.diagnostics), 5.0)
 
 
 def test_mpc_node_never_publishes_non_finite_values(node_processes, probe_factory):
@@ -114,7 +118,7 @@ def test_mpc_node_never_publishes_non_finite_values(node_processes, probe_factor
     assert probe.spin_until(lambda: len(peers.commands) >= 5, 20.0)
     commands = np.array([c for _, c in peers.commands])
     assert np.all(np.isfinite(commands)) and np.all(commands == 0.0)
-    assert probe.spin_until(lambda: any("non-finite odometry" in d["message"] for d in peers.diagnostics), 5.0)
+    assert probe.spin_until(lambda: any(d.get("reason") == "odom_non_finite" for d in peers.diagnostics), 5.0)
 
 
 def test_mpc_runs_uncompensated_without_estimate_and_says_so(node_processes, probe_factory):
@@ -125,7 +129,7 @@ def test_mpc_runs_uncompensated_without_estimate_and_says_so(node_processes, pro
     peers.send_estimate = False
     assert probe.spin_until(peers.matched, 30.0)
     assert probe.spin_until(lambda: len(peers.diagnostics) >= 5, 20.0)
-    mpc_diags = [d for d in peers.diagnostics if d["name"] == "mwmr/mpc" and "compensation" in d]
+    mpc_diags = [d for d in peers.diagnostics if d["name"] == "mpc_node: step" and "compensation" in d]
     assert mpc_diags and all(d["compensation"] == "off" for d in mpc_diags)
     assert any("WITHOUT compensation" in d["message"] for d in mpc_diags)
 
@@ -184,15 +188,17 @@ def test_nodes_exit_cleanly_on_signals(node_processes, probe_factory, sig):
 
 
 def test_observer_node_estimates_a_constant_disturbance(node_processes, probe_factory):
-    """Scripted plant: the pose drifts by a known body-frame disturbance while the wheels stand still."""
+    """Scripted plant (lockstep stamps from 0.1 s): the pose drifts by a known body-frame disturbance while the
+    wheels stand still."""
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
 
     domain = next_domain_id()
-    node_processes("mwmr_control.nodes.observer_node", "-p", "observer:=neso", domain_id=domain)
+    node_processes("mwmr_control.nodes.observer_node", "-p", "observer:=neso", "-p", "lockstep:=true",
+                   domain_id=domain)
     probe = probe_factory(domain)
-    qos = contract_qos(False)
+    qos = contract_qos(True)
     odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
     wheel_pub = probe.node.create_publisher(JointState, "wheel_commands", qos)
     estimates = []

@@ -33,7 +33,7 @@ def test_mpc_keeps_tracking_without_the_observer_and_resumes_compensation(node_p
     def on_diag(msg):
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
-            if status.name == "mwmr/mpc" and "compensation" in values:
+            if status.name == "mpc_node: step" and "compensation" in values:
                 state["compensation"].append(values["compensation"])
 
     def on_odom(msg):
@@ -44,7 +44,7 @@ def test_mpc_keeps_tracking_without_the_observer_and_resumes_compensation(node_p
     def on_ref(msg):
         state["ref"] = odometry_to_arrays(msg)[1]
 
-    probe.node.create_subscription(DiagnosticArray, "diagnostics", on_diag, qos)
+    probe.node.create_subscription(DiagnosticArray, "mpc/status", on_diag, qos)
     probe.node.create_subscription(Odometry, "odom", on_odom, qos)
     probe.node.create_subscription(Odometry, "reference/odom", on_ref, qos)
     nodes = {"plant_node", "reference_node", "mpc_node", "observer_node"}

@@ -26,6 +26,7 @@ TOPICS = {
     "/disturbance_estimate": "geometry_msgs/msg/TwistStamped",
     "/sim/disturbance": "geometry_msgs/msg/TwistStamped",
     "/mpc/torque": "sensor_msgs/msg/JointState",
+    "/mpc/status": "diagnostic_msgs/msg/DiagnosticArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/clock": "rosgraph_msgs/msg/Clock",
 }
@@ -91,9 +92,9 @@ def test_log_reads_with_mcap_ros2_support(sim_run):
                 odom_stamps.append(stamp)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
     for topic in ("/odom", "/wheel_commands", "/reference/odom", "/disturbance_estimate", "/sim/disturbance",
-                  "/mpc/torque", "/clock", "/reference/trajectory"):
+                  "/mpc/torque", "/mpc/status", "/clock", "/reference/trajectory"):
         assert counts[topic] == STEPS, topic
-    assert counts["/diagnostics"] == 2 * STEPS  # mpc + observer, one each per step
+    assert counts["/diagnostics"] >= 2  # the 1 Hz summaries of mpc and observer (wall-clock rate)
     assert odom_stamps == [k * 100_000_000 for k in range(STEPS)]
     assert metadata["mwmr_run"]["controller"] == "avpsmo"
     assert "reference:" in metadata["mwmr_run"]["scenario_yaml"]
@@ -114,7 +115,7 @@ def test_log_reads_with_rosbags(sim_run):
                 assert list(msg.name) == ["front_left_wheel_joint", "front_right_wheel_joint",
                                           "rear_left_wheel_joint", "rear_right_wheel_joint"]
                 assert np.all(np.isfinite(msg.velocity))
-    assert counts["/odom"] == STEPS and counts["/diagnostics"] == 2 * STEPS
+    assert counts["/odom"] == STEPS and counts["/mpc/status"] == STEPS
 
 
 def test_report_reproduces_the_sim_metrics_and_reruns_the_observer_offline(sim_run, tmp_path):

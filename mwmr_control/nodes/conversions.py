@@ -20,7 +20,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from mwmr_control.frames import NS_PER_S  # noqa: F401 - re-exported for the nodes
-from mwmr_control.frames import quaternion_to_yaw, split_stamp, stamp_ns, yaw_to_quaternion
+from mwmr_control.frames import quaternion_norm, quaternion_to_yaw, split_stamp, stamp_ns, yaw_to_quaternion
+from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported for the nodes
 
 
@@ -60,6 +61,61 @@ def ns_to_stamp(ns: int) -> Time:
     """Integer nanoseconds to ``builtin_interfaces/Time``."""
     sec, nanosec = split_stamp(ns)
     return Time(sec=sec, nanosec=nanosec)
+
+
+# ------------------------------------------------------------ gate samples
+def odometry_sample(msg: Odometry) -> OdometrySample:
+    """An Odometry message as the input gate's plain sample (no checks here: the gate judges)."""
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    return OdometrySample(stamp_to_ns(msg.header.stamp), msg.header.frame_id, msg.child_frame_id,
+                          p.x, p.y, o.x, o.y, o.z, o.w)
+
+
+def reference_sample(msg: MultiDOFJointTrajectory) -> ReferenceSample:
+    """A MultiDOFJointTrajectory as the gate's sample: times from ``time_from_start``, states (N, 6).
+
+    A point without a transform makes the sample incomplete (the gate refuses
+    it); velocities missing on every point are derived from the poses.
+    """
+    n = len(msg.points)
+    times = np.empty(n)
+    states = np.zeros((n, 6))
+    norms = np.ones(n)
+    complete = n > 0
+    have_velocity = True
+    for j, point in enumerate(msg.points):
+        d = point.time_from_start
+        times[j] = d.sec + d.nanosec * 1e-9
+        if not point.transforms:
+            complete = False
+            continue
+        tf = point.transforms[0]
+        r = tf.rotation
+        states[j, 0], states[j, 1] = tf.translation.x, tf.translation.y
+        states[j, 2] = quaternion_to_yaw(r.x, r.y, r.z, r.w)
+        norms[j] = quaternion_norm(r.x, r.y, r.z, r.w)
+        if point.velocities:
+            v = point.velocities[0]
+            states[j, 3], states[j, 4], states[j, 5] = v.linear.x, v.linear.y, v.angular.z
+        else:
+            have_velocity = False
+    if complete:
+        states[:, 2] = np.unwrap(states[:, 2])
+        if not have_velocity and n >= 2 and np.all(np.diff(times) > 0):
+            states[:, 3:] = np.gradient(states[:, :3], times, axis=0)
+    return ReferenceSample(stamp_to_ns(msg.header.stamp), msg.header.frame_id, times, states, norms, complete)
+
+
+def estimate_sample(msg: TwistStamped) -> EstimateSample:
+    """A disturbance estimate as the gate's sample."""
+    t = msg.twist
+    return EstimateSample(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                          np.array([t.linear.x, t.linear.y, t.angular.z]))
+
+
+def wheel_sample(msg: JointState) -> WheelSample:
+    """A JointState as the gate's sample (names, velocities, positions)."""
+    return WheelSample(stamp_to_ns(msg.header.stamp), list(msg.name), list(msg.velocity), list(msg.position))
 
 
 # ----------------------------------------------------------------- odometry
@@ -188,9 +244,10 @@ def joint_state_to_wheels(msg: JointState, names: Sequence[str], field: str = "v
 
 
 # ------------------------------------------------------------- diagnostics
-def make_diagnostics(stamp: Time, name: str, level: bytes, message: str, values: dict) -> DiagnosticArray:
-    """A DiagnosticArray with one status ``name`` (hardware_id ``mwmr``); values become strings."""
-    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id="mwmr")
+def make_diagnostics(stamp: Time, name: str, level: bytes, message: str, values: dict,
+                     hardware_id: str = "mwmr") -> DiagnosticArray:
+    """A DiagnosticArray with one status ``name``; values become strings."""
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
     status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     array = DiagnosticArray()
     array.header.stamp = stamp

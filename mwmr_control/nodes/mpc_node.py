@@ -1,245 +1,472 @@
-"""``mpc_node``: the AVPSMO-MPC wheel-speed controller as a ROS 2 node.
+"""``mpc_node``: the AVPSMO-MPC wheel-speed controller as a managed ROS 2 node.
 
 Subscribes ``odom`` (nav_msgs/Odometry), ``reference/trajectory``
-(trajectory_msgs/MultiDOFJointTrajectory) and ``disturbance_estimate``
-(geometry_msgs/TwistStamped); publishes ``wheel_commands``
-(sensor_msgs/JointState, velocity [rad/s] by joint name), ``mpc/torque``
-(JointState effort [N m], the QP's u), optionally
-``<controller>/commands`` (std_msgs/Float64MultiArray in a ros2_control
-JointGroupVelocityController's joint order) and ``diagnostics``.
+(trajectory_msgs/MultiDOFJointTrajectory), ``disturbance_estimate``
+(geometry_msgs/TwistStamped) and ``emergency_stop`` (std_msgs/Bool, latched);
+publishes ``wheel_commands`` (sensor_msgs/JointState, velocity [rad/s] by
+joint name), optionally ``controller_commands`` (std_msgs/Float64MultiArray
+for a ros2_control JointGroupVelocityController) and ``cmd_vel`` (the body
+twist J_r w), plus ``mpc/torque``, ``mpc/status`` (one DiagnosticArray per
+step: reason, solver status and times) and the 1 Hz ``/diagnostics``
+summary. Service ``~/enable`` (std_srvs/SetBool) ends an emergency stop
+(true) or engages one (false).
 
-Lockstep mode: the command for odometry stamped ``t_k`` is computed once
+Safety (DESIGN.md §6): every input passes the core's input gate; the wheels
+brake to zero at the acceleration limit whenever the controller cannot vouch
+for its command (odometry rejected or stale, reference stale, solver failed,
+emergency stop, not active); one bad message is rejected, counted and never
+kills the node; leaving for any reason it can see puts zero on every command
+output first. Lifecycle: unconfigured -> inactive -> active (``autostart``
+true does both at start-up, as ``ros2 run`` and ``mwmr sim`` expect).
+
+Lockstep mode: the command for the odometry stamped ``t_k`` is computed once
 the reference and (if used) the estimate stamped ``t_k`` have arrived.
-Real-time mode: each odometry message is answered with the newest inputs;
-the reference is resampled to the odometry time; a stale or missing
-estimate runs the MPC uncompensated; stale odometry commands zero speeds.
-No non-finite value is ever published.
+Real-time mode: a control step runs on an accepted odometry once at least
+0.75 T have passed since the previous one (50 Hz odometry gives 10 Hz
+control), with the newest accepted reference and estimate.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import TwistStamped
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
+from rclpy.duration import Duration
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import SetBool
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from mwmr_control import reasons as R
+from mwmr_control.compensation import WheelLimits
+from mwmr_control.frames import NS_PER_S
+from mwmr_control.input_gate import GateConfig, InputGate, ReferenceSample, horizon_covers
+from mwmr_control.model import MecanumParams
+from mwmr_control.mpc import MpcConfig
 from mwmr_control.nodes.conversions import (
-    NS_PER_S,
     contract_qos,
+    estimate_sample,
     make_diagnostics,
     make_joint_state,
-    odometry_to_arrays,
-    reference_trajectory_to_array,
-    sensor_qos,
-    twist_stamped_to_array,
+    ns_to_stamp,
+    odometry_sample,
+    reference_sample,
 )
+from mwmr_control.nodes.diagnostics import LEVELS, DiagnosticsReporter
 from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
 from mwmr_control.reference import resample_horizon
-from mwmr_control.tracker import TrackingController
+from mwmr_control.stepping import ExactStampSync
+from mwmr_control.tracker import TrackerOutput, TrackingController
+
+#: A real-time control step runs once this fraction of T has passed since the previous one.
+DECIMATION_FRACTION = 0.75
+#: How long leaving waits for subscribers to acknowledge the final zero command [s].
+GOODBYE_ACK_S = 0.5
+_REJECTED = object()  # lockstep placeholder for an odometry the gate refused
 
 
-class MpcNode(ExplainedParameters, Node):
-    """Thin adapter: parameters -> configs, messages -> arrays, core -> messages."""
+class MpcNode(ExplainedParameters, LifecycleNode):
+    """Thin adapter: parameters -> configs, messages -> gated samples, core -> messages."""
 
     def __init__(self) -> None:
         super().__init__("mpc_node")
         self.sections = declare_schema(self, MPC_NODE)
-        self.options: MpcNodeOptions = self.sections[""].build()
-        self.wheel_joints = list(self.options.wheel_joint_names)
-        self._controller_order = [self.wheel_joints.index(n) for n in self.options.controller_joint_names]
-        self.lockstep = self.options.lockstep
-        self.tracker = self._build_tracker()
-        install_validator(self, self.sections.values(), self._reconfigure)
+        self.options: MpcNodeOptions = self.sections[MpcNodeOptions].build()
+        o = self.options
+        self.lockstep = o.lockstep
+        self.wheel_joints = list(o.wheel_joint_names)
+        self._controller_order = [self.wheel_joints.index(n) for n in o.controller_joint_names]
+        self.tracker: TrackingController | None = None
+        self.gate: InputGate | None = None
+        self._active = False
+        self._estop = False
+        self._reset_inputs()
 
         qos = contract_qos(self.lockstep)
-        self.create_subscription(Odometry, "odom", self._on_odom, sensor_qos(self.options.odom_best_effort,
-                                                                             self.lockstep))
-        self.create_subscription(MultiDOFJointTrajectory, "reference/trajectory", self._on_reference, qos)
-        self.create_subscription(TwistStamped, "disturbance_estimate", self._on_estimate, qos)
-        self.command_pub = self.create_publisher(JointState, "wheel_commands", qos)
-        self.torque_pub = self.create_publisher(JointState, "mpc/torque", qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos)
-        self.controller_pub = None
-        if self.options.publish_controller_commands:
-            self.controller_pub = self.create_publisher(Float64MultiArray, "controller_commands", qos)
+        overridable = QoSOverridingOptions.with_default_policies()
+        self.create_subscription(Odometry, "odom", self._guarded(self._on_odom), qos,
+                                 qos_overriding_options=overridable)
+        self.create_subscription(MultiDOFJointTrajectory, "reference/trajectory", self._guarded(self._on_reference),
+                                 qos, qos_overriding_options=overridable)
+        self.create_subscription(TwistStamped, "disturbance_estimate", self._guarded(self._on_estimate), qos,
+                                 qos_overriding_options=overridable)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Bool, "emergency_stop", self._guarded(self._on_emergency_stop), latched)
+        self.create_service(SetBool, "~/enable", self._on_enable)
+        self.command_pub = (self.create_publisher(JointState, "wheel_commands", qos,
+                                                  qos_overriding_options=overridable)
+                            if o.publish_wheel_commands else None)
+        self.controller_pub = (self.create_publisher(Float64MultiArray, "controller_commands", qos,
+                                                     qos_overriding_options=overridable)
+                               if o.publish_controller_commands else None)
+        self.twist_pub = None
+        if o.twist_output != "none":
+            twist_type = TwistStamped if o.twist_output == "twist_stamped" else Twist
+            self.twist_pub = self.create_publisher(twist_type, "cmd_vel", qos, qos_overriding_options=overridable)
+        self.torque_pub = self.create_publisher(JointState, "mpc/torque", qos) if o.publish_step_status else None
+        self.status_pub = self.create_publisher(DiagnosticArray, "mpc/status", qos) if o.publish_step_status else None
+        self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s)
+        steady_timer(self, o.diagnostics_period_s, self._check_other_publishers)
+        install_validator(self, self.sections.values(), self._reconfigure)
         refuse_unknown_parameters(self)
-
-        self._odom: dict[int, np.ndarray] = {}
-        self._references: dict[int, np.ndarray] = {}
-        self._estimates: dict[int, np.ndarray] = {}
-        self._latest_reference: tuple[int, np.ndarray, float] | None = None  # stamp, horizon, receive time
-        self._latest_estimate: tuple[int, np.ndarray, float] | None = None
-        self._last_odom_receive: float | None = None
-        self._stopped = True
-        self.fallbacks = 0
         if not self.lockstep:
-            steady_timer(self, self.tracker.sample_time_s / 2.0, self._watchdog)
+            steady_timer(self, self.sample_time_s / 2.0, self._watchdog)
+        if o.autostart:
+            self.trigger_configure()
+            self.trigger_activate()
         self.get_logger().info(
-            f"mpc_node up: {'lockstep' if self.lockstep else 'real-time'}, Np={self.tracker.mpc.config.prediction_horizon}"
-            f", Nc={self.tracker.mpc.config.control_horizon}, T={self.tracker.sample_time_s} s, "
-            f"compensation {'on' if self.options.use_estimate else 'off'}")
+            f"mpc_node up: {'lockstep' if self.lockstep else 'real-time'}, "
+            f"{'active' if self._active else 'waiting for a lifecycle manager'}, T={self.sample_time_s} s, "
+            f"compensation {'on' if o.use_estimate else 'off'}")
+
+    # ---------------------------------------------------------------- lifecycle
+    @property
+    def sample_time_s(self) -> float:
+        return self.sections[MpcConfig].build().sample_time_s if self.tracker is None else self.tracker.sample_time_s
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the controller and the gate from the parameters."""
+        robot, limits = self.sections[MecanumParams].build(), self.sections[WheelLimits].build()
+        self.tracker = TrackingController(self.sections[MpcConfig].build(), robot, limits)
+        self.gate = InputGate(self.sections[GateConfig].build(), robot, limits, self.options.odom_frame,
+                              self.options.base_frame)
+        self._reset_inputs()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._publish_zero(R.INACTIVE)
+        if self.tracker is not None:
+            self.tracker.reset()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.tracker, self.gate = None, None
+        self._reset_inputs()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._publish_zero(R.SHUTDOWN)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._publish_zero(R.EXCEPTION)
+        return TransitionCallbackReturn.SUCCESS
+
+    def leave(self, reason: str) -> None:
+        """Called by run_node before the node is destroyed: zero on every command output, acknowledged."""
+        self._active = False
+        self._publish_zero(R.SHUTDOWN)
+        for pub in (self.command_pub, self.controller_pub, self.twist_pub):
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=GOODBYE_ACK_S))
+        self.get_logger().info(f"leaving ({reason}): zero published on every command output")
 
     # ------------------------------------------------------------ configuration
-    def _build_tracker(self) -> TrackingController:
-        return TrackingController(self.sections["mpc."].build(), self.sections["robot."].build(),
-                                  self.sections["limits."].build())
-
-    def _reconfigure(self, touched: set[str]) -> None:
-        """Apply accepted live changes, keeping the controller's state."""
-        self.options = self.sections[""].build()
-        if touched == {""}:
+    def _reconfigure(self, touched: set[type]) -> None:
+        """Apply accepted live changes: limits at the next command, other blocks by rebuilding the QP."""
+        use_estimate = self.options.use_estimate
+        self.options = self.sections[MpcNodeOptions].build()
+        if self.options.use_estimate != use_estimate:
+            self._sync = ExactStampSync(("odom", "reference", "estimate") if self.options.use_estimate
+                                        else ("odom", "reference"))
+        if self.tracker is None:
             return
-        old = self.tracker
-        new = self._build_tracker()
-        new.nominal_wheel_speeds = old.nominal_wheel_speeds
-        new.last_command = old.last_command
-        new.mpc.reset(old.mpc.previous_torque)
-        self.tracker = new
-        self.get_logger().info("parameters changed: controller rebuilt")
+        robot, limits = self.sections[MecanumParams].build(), self.sections[WheelLimits].build()
+        if GateConfig in touched:
+            self.gate.config = self.sections[GateConfig].build()
+        if WheelLimits in touched:
+            self.tracker.set_limits(limits)
+            self.gate.update_limits(robot, limits)
+        if MpcConfig in touched:
+            old = self.tracker
+            self.tracker = TrackingController(self.sections[MpcConfig].build(), robot, limits)
+            self.tracker.nominal_wheel_speeds = old.nominal_wheel_speeds
+            self.tracker.last_command = old.last_command
+            self.get_logger().info("parameters changed: QP rebuilt")
+
+    def _reset_inputs(self) -> None:
+        self._pose: np.ndarray | None = None
+        self._odom_received: float | None = None
+        self._reference: ReferenceSample | None = None
+        self._reference_received: float | None = None
+        self._estimate: np.ndarray | None = None
+        self._estimate_received: float | None = None
+        self._last_step_stamp: int | None = None
+        self._last_sent: tuple[float, int] | None = None  # steady time, stamp of the last command
+        self._sync = ExactStampSync(("odom", "reference", "estimate") if self.options.use_estimate
+                                    else ("odom", "reference"))
 
     # ------------------------------------------------------------------ inputs
-    def _now_s(self) -> float:
-        return time.monotonic()
+    def _guarded(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        """A callback that can never kill the node: an exception brakes, is counted and logged."""
+        def run(msg: Any) -> None:
+            try:
+                callback(msg)
+            except Exception as exc:  # noqa: BLE001 - one bad message must not stop the controller
+                self.get_logger().error(f"{callback.__name__} failed ({type(exc).__name__}: {exc}); braking",
+                                        throttle_duration_sec=2.0)
+                self.diagnostics.count(R.EXCEPTION)
+                if self.tracker is not None and self._active:
+                    self._brake(R.EXCEPTION, self._now_ns() or 0)
+        run.__name__ = callback.__name__
+        return run
+
+    def _now_ns(self) -> int | None:
+        """The node clock for stamp checks; None in lockstep (sim time runs in steps)."""
+        return None if self.lockstep else self.get_clock().now().nanoseconds
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
-        stamp, horizon = reference_trajectory_to_array(msg)
-        if not np.all(np.isfinite(horizon)) or len(horizon) == 0:
-            self.get_logger().warn("ignoring a reference with non-finite values", throttle_duration_sec=5.0)
+        self.diagnostics.arrived("reference/trajectory")
+        if self.gate is None:
             return
-        self._latest_reference = (stamp, horizon, self._now_s())
+        verdict = self.gate.judge_reference(reference_sample(msg), self._now_ns())
+        self.diagnostics.count(verdict.reason)
+        if not verdict.accepted:
+            self.diagnostics.set("inputs", verdict.reason, f"reference rejected: {verdict.reason}")
+            return
+        self._reference, self._reference_received = verdict.value, time.monotonic()
         if self.lockstep:
-            self._references[stamp] = horizon
-            self._try_lockstep(stamp)
+            self._lockstep_put("reference", verdict.value.stamp_ns, verdict.value)
 
     def _on_estimate(self, msg: TwistStamped) -> None:
-        stamp, estimate = twist_stamped_to_array(msg)
-        if not np.all(np.isfinite(estimate)):
-            self.get_logger().warn("ignoring a non-finite disturbance estimate", throttle_duration_sec=5.0)
+        self.diagnostics.arrived("disturbance_estimate")
+        if self.gate is None:
             return
-        self._latest_estimate = (stamp, estimate, self._now_s())
+        sample = estimate_sample(msg)
+        verdict = self.gate.judge_estimate(sample, self._now_ns())
+        self.diagnostics.count(verdict.reason)
+        if not verdict.accepted:
+            self.diagnostics.set("inputs", verdict.reason, f"estimate rejected: {verdict.reason}")
+            return
+        self._estimate, self._estimate_received = verdict.value, time.monotonic()
         if self.lockstep:
-            self._estimates[stamp] = estimate
-            self._try_lockstep(stamp)
+            self._lockstep_put("estimate", sample.stamp_ns, verdict.value)
 
     def _on_odom(self, msg: Odometry) -> None:
-        stamp, pose, _ = odometry_to_arrays(msg)
-        if not np.all(np.isfinite(pose)):
-            self.get_logger().error("non-finite odometry: commanding zero speeds", throttle_duration_sec=2.0)
-            self._publish_stop(stamp, "non-finite odometry")
+        self.diagnostics.arrived("odom")
+        if self.gate is None:
             return
-        self._last_odom_receive = self._now_s()
+        sample = odometry_sample(msg)
+        verdict = self.gate.judge_odometry(sample, self._now_ns())
+        self.diagnostics.count(verdict.reason)
         if self.lockstep:
-            self._odom[stamp] = pose
-            self._try_lockstep(stamp)
+            self._lockstep_put("odom", sample.stamp_ns, verdict.value if verdict.accepted else _REJECTED,
+                               verdict.reason)
+            return
+        if not self._active:
+            return
+        if not verdict.accepted:
+            self.diagnostics.set("inputs", verdict.reason, f"odometry rejected: {verdict.reason}")
+            self._brake(verdict.reason, self._now_ns())
+            return
+        self._pose, self._odom_received = verdict.value, time.monotonic()
+        if self._estop:
+            self._brake(R.EMERGENCY_STOP, sample.stamp_ns)
+            return
+        if self._last_step_stamp is not None and \
+                sample.stamp_ns - self._last_step_stamp < DECIMATION_FRACTION * self.sample_time_s * NS_PER_S:
+            return  # faster odometry than the control period: step at ~T on the newest sample
+        self._control(sample.stamp_ns, verdict.value, self._fresh_estimate())
+
+    def _fresh_estimate(self) -> np.ndarray | None:
+        if not self.options.use_estimate or self._estimate is None:
+            return None
+        if time.monotonic() - self._estimate_received > self.gate.config.estimate_timeout_s:
+            return None
+        return self._estimate
+
+    def _on_emergency_stop(self, msg: Bool) -> None:
+        if msg.data and not self._estop:
+            self._estop = True
+            self.get_logger().error("emergency stop: braking; call ~/enable (true) to resume")
+            self.diagnostics.count(R.EMERGENCY_STOP)
+            if self.tracker is not None and self._active:
+                self._brake(R.EMERGENCY_STOP, self._now_ns() or 0)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        if request.data:
+            was = self._estop
+            self._estop = False
+            response.message = "emergency stop cleared" if was else "already enabled"
         else:
-            self._step_realtime(stamp, pose)
+            self._on_emergency_stop(Bool(data=True))
+            response.message = "emergency stop engaged"
+        response.success = True
+        self.get_logger().warn(f"~/enable({request.data}): {response.message}")
+        return response
+
+    # ----------------------------------------------------------------- lockstep
+    def _lockstep_put(self, name: str, stamp_ns: int, value: Any, reason: str = R.OK) -> None:
+        if name == "odom":
+            value = (value, reason)
+        inputs = self._sync.put(name, stamp_ns, value)
+        if inputs is None or not self._active:
+            return
+        pose, odom_reason = inputs["odom"]
+        if pose is _REJECTED:
+            self._brake(odom_reason, stamp_ns)
+        elif self._estop:
+            self._brake(R.EMERGENCY_STOP, stamp_ns)
+        else:
+            self._control(stamp_ns, pose, inputs.get("estimate"), inputs["reference"])
 
     # ------------------------------------------------------------------ control
-    def _try_lockstep(self, stamp: int) -> None:
-        use_estimate = self.options.use_estimate
-        if stamp not in self._odom or stamp not in self._references:
-            return
-        if use_estimate and stamp not in self._estimates:
-            return
-        pose = self._odom.pop(stamp)
-        horizon = self._references.pop(stamp)
-        estimate = self._estimates.pop(stamp, None) if use_estimate else None
-        # Drop anything older than this step (cannot be answered any more).
-        for buffer in (self._odom, self._references, self._estimates):
-            for old in [s for s in buffer if s < stamp]:
-                del buffer[old]
-        n = self.tracker.horizon_length
-        if len(horizon) < n:
-            horizon = resample_horizon(horizon, stamp / NS_PER_S, self.tracker.sample_time_s, stamp / NS_PER_S, n - 1)
-        self._control(stamp, pose, horizon[:n], estimate, ages={})
+    def _elapsed_s(self, stamp_ns: int) -> float:
+        """Time since the last command, for the acceleration limit [s].
 
-    def _step_realtime(self, stamp: int, pose: np.ndarray) -> None:
-        now = self._now_s()
-        if self._latest_reference is None:
-            self._publish_stop(stamp, "waiting for a reference")
-            return
-        ref_stamp, horizon, ref_received = self._latest_reference
-        ages = {"reference_age_s": now - ref_received}
-        if ages["reference_age_s"] > self.options.reference_timeout_s:
-            self._publish_stop(stamp, "reference is stale")
-            return
-        estimate = None
-        if self.options.use_estimate and self._latest_estimate is not None:
-            _, est, est_received = self._latest_estimate
-            ages["estimate_age_s"] = now - est_received
-            if ages["estimate_age_s"] <= self.options.estimate_timeout_s:
-                estimate = est
-        t = self.tracker.sample_time_s
-        resampled = resample_horizon(horizon, ref_stamp / NS_PER_S, t, stamp / NS_PER_S, self.tracker.horizon_length - 1)
-        self._control(stamp, pose, resampled, estimate, ages)
+        Lockstep: the stamp difference (exactly T). Real time: the steady
+        time since it was sent, and not more than the stamp difference when
+        both are stamped by the same source, so a checker reading either
+        clock sees the limit kept.
+        """
+        if self._last_sent is None:
+            return self.sample_time_s
+        sent_at, last_stamp = self._last_sent
+        by_stamp = (stamp_ns - last_stamp) / NS_PER_S
+        if self.lockstep:
+            return by_stamp if by_stamp > 0 else self.sample_time_s
+        elapsed = time.monotonic() - sent_at
+        return min(elapsed, by_stamp) if by_stamp > 0 else elapsed
 
-    def _control(self, stamp: int, pose: np.ndarray, horizon: np.ndarray, estimate: np.ndarray | None,
-                 ages: dict[str, float]) -> None:
-        out = self.tracker.step(pose, horizon, estimate)
-        command = out.wheel_command
-        if not np.all(np.isfinite(command)):
-            self._publish_stop(stamp, "controller produced a non-finite command")
-            self.tracker.reset()
+    def _control(self, stamp_ns: int, pose: np.ndarray, estimate: np.ndarray | None,
+                 reference: ReferenceSample | None = None) -> None:
+        """One control step on a gated pose; brakes when the reference cannot be vouched for."""
+        reference = reference if reference is not None else self._reference
+        t = self.sample_time_s
+        if reference is None:
+            self._brake(R.WAITING_REFERENCE, stamp_ns)
             return
-        self._stopped = False
-        if not out.mpc.solved:
-            self.fallbacks += 1
-        self.command_pub.publish(make_joint_state(stamp, self.wheel_joints, velocity=command))
-        self.torque_pub.publish(make_joint_state(stamp, self.wheel_joints, effort=out.mpc.torque))
-        if self.controller_pub is not None:
-            self.controller_pub.publish(Float64MultiArray(data=[float(command[i]) for i in self._controller_order]))
-        use_estimate = self.options.use_estimate
-        level = DiagnosticStatus.OK
-        message = "tracking, compensated" if out.compensated else "tracking, no compensation"
-        if use_estimate and not out.compensated:
-            level, message = DiagnosticStatus.WARN, "tracking WITHOUT compensation: disturbance estimate missing or stale"
-        if not out.mpc.solved:
-            level, message = DiagnosticStatus.WARN, f"QP not solved ({out.mpc.status}); holding previous torque"
-        values = {
-            "stamp_ns": stamp,
-            "solver_status": out.mpc.status,
-            "solve_time_ms": out.mpc.solve_time_s * 1e3,
-            "step_time_ms": out.mpc.step_time_s * 1e3,
-            "iterations": out.mpc.iterations,
-            "fallback_count": self.fallbacks,
-            "compensation": "on" if out.compensated else "off",
-            "speed_scale": out.speed_scale,
-            "acceleration_scale": out.acceleration_scale,
-            "torque_rate_n_m": " ".join(f"{v:.9g}" for v in out.mpc.torque_rate),
-        }
-        values.update({k: round(v, 6) for k, v in ages.items()})
-        self._publish_diagnostics(level, message, values)
+        if not self.lockstep and (time.monotonic() - self._reference_received > self.gate.config.reference_timeout_s
+                                  or not horizon_covers(reference, stamp_ns, t)):
+            self._brake(R.REFERENCE_STALE, stamp_ns)
+            return
+        horizon = resample_horizon(reference.times_s, reference.states, (stamp_ns - reference.stamp_ns) / NS_PER_S,
+                                   self.tracker.horizon_length - 1, t)
+        out = self.tracker.step(pose, horizon, estimate, self._elapsed_s(stamp_ns))
+        self._last_step_stamp = stamp_ns
+        self._send(out, stamp_ns)
 
-    def _publish_stop(self, stamp: int, reason: str) -> None:
-        """Zero wheel speeds (finite, safe) and an ERROR/WARN diagnostic."""
-        self.tracker.reset()
-        self.command_pub.publish(make_joint_state(stamp, self.wheel_joints, velocity=np.zeros(4)))
-        if self.controller_pub is not None:
-            self.controller_pub.publish(Float64MultiArray(data=[0.0] * 4))
-        if not self._stopped:
-            self.get_logger().warn(f"stopping the wheels: {reason}")
-        self._stopped = True
-        self._publish_diagnostics(DiagnosticStatus.ERROR, f"wheels stopped: {reason}", {"stamp_ns": stamp})
+    def _brake(self, reason: str, stamp_ns: int | None) -> None:
+        if self.tracker is None:
+            return
+        stamp_ns = stamp_ns if stamp_ns is not None else self.get_clock().now().nanoseconds
+        self._send(self.tracker.brake(self._elapsed_s(stamp_ns), reason), stamp_ns)
 
     def _watchdog(self) -> None:
-        if self._last_odom_receive is None:
+        """Real time, every T/2: brake on lost odometry, an emergency stop, or zeros while inactive."""
+        if not self._active:
+            if self.options.inactive_output == "zeros":
+                self._publish_zero(R.INACTIVE)
             return
-        age = self._now_s() - self._last_odom_receive
-        if age > self.options.odom_timeout_s:
-            stamp = self.get_clock().now().nanoseconds
-            self._publish_stop(stamp, f"odometry is stale ({age:.2f} s old)")
+        if self.tracker is None:
+            return
+        if self._estop:
+            self._brake(R.EMERGENCY_STOP, None)
+        elif self._odom_received is None:
+            self._brake(R.WAITING_ODOMETRY, None)
+        elif time.monotonic() - self._odom_received > self.gate.config.odom_timeout_s:
+            self._brake(R.ODOM_STALE, None)
 
-    def _publish_diagnostics(self, level: bytes, message: str, values: dict[str, Any]) -> None:
-        self.diag_pub.publish(make_diagnostics(self.get_clock().now().to_msg(), "mwmr/mpc", level, message, values))
+    # ----------------------------------------------------------------- outputs
+    def _send(self, out: TrackerOutput, stamp_ns: int) -> None:
+        """Publish one command on every output (finite and limited by construction), then its status."""
+        command = out.wheel_command
+        if not np.all(np.isfinite(command)):  # defence in depth: nothing non-finite ever leaves
+            command, out.reason = np.zeros(4), R.COMMAND_NON_FINITE
+            self.tracker.reset()
+        self._publish_command(command, stamp_ns)
+        self._last_sent = (time.monotonic(), stamp_ns)
+        self.diagnostics.count(out.reason)
+        if self.status_pub is not None:
+            self._publish_status(out, stamp_ns)
+        self.diagnostics.set("control", out.reason, _message(out), estop=self._estop,
+                             compensation="on" if out.compensated else "off")
+
+    def _publish_command(self, command: np.ndarray, stamp_ns: int) -> None:
+        if self.command_pub is not None:
+            self.command_pub.publish(make_joint_state(stamp_ns, self.wheel_joints, velocity=command))
+        if self.controller_pub is not None:
+            self.controller_pub.publish(Float64MultiArray(data=[float(command[i]) for i in self._controller_order]))
+        if self.twist_pub is not None:
+            self.twist_pub.publish(self._twist(command, stamp_ns))
+
+    def _twist(self, command: np.ndarray, stamp_ns: int) -> TwistStamped | Twist:
+        jr = (self.tracker.mpc.dynamics.jr if self.tracker is not None else None)
+        vx, vy, wz = (jr @ command) if jr is not None else (0.0, 0.0, 0.0)
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = float(vx), float(vy), float(wz)
+        if self.options.twist_output == "twist":
+            return twist
+        msg = TwistStamped(twist=twist)
+        msg.header.stamp = ns_to_stamp(stamp_ns)
+        msg.header.frame_id = self.options.base_frame
+        return msg
+
+    def _publish_zero(self, reason: str) -> None:
+        """Zero on every command output now (stamped now), whatever the state."""
+        stamp_ns = self.get_clock().now().nanoseconds
+        self._publish_command(np.zeros(4), stamp_ns)
+        self._last_sent = (time.monotonic(), stamp_ns)
+        self.diagnostics.count(reason)
+        self.diagnostics.set("control", reason, f"wheels at zero: {reason}")
+
+    def _publish_status(self, out: TrackerOutput, stamp_ns: int) -> None:
+        mpc = out.mpc
+        if self.torque_pub is not None:
+            torque = mpc.torque if mpc is not None else np.zeros(4)
+            self.torque_pub.publish(make_joint_state(stamp_ns, self.wheel_joints, effort=torque))
+        values = {"stamp_ns": stamp_ns, "reason": out.reason,
+                  "solver_status": mpc.status if mpc is not None else "not run",
+                  "solve_time_ms": (mpc.solve_time_s if mpc is not None else 0.0) * 1e3,
+                  "step_time_ms": (mpc.step_time_s if mpc is not None else 0.0) * 1e3,
+                  "iterations": mpc.iterations if mpc is not None else 0,
+                  "compensation": "on" if out.compensated else "off",
+                  "speed_scale": out.speed_scale, "acceleration_scale": out.acceleration_scale}
+        self.status_pub.publish(make_diagnostics(ns_to_stamp(stamp_ns), f"{self.get_name()}: step",
+                                                 LEVELS[R.level_of(out.reason)], _message(out), values,
+                                                 self.options.hardware_id))
+
+    def _check_other_publishers(self) -> None:
+        """Warn when another node publishes on the wheel command topic (two controllers fighting)."""
+        if self.command_pub is None:
+            return
+        me = (self.get_name(), self.get_namespace())
+        others = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                  for i in self.get_publishers_info_by_topic(self.command_pub.topic_name)
+                  if (i.node_name, i.node_namespace) != me]
+        if others:
+            self.diagnostics.count(R.ANOTHER_PUBLISHER)
+            self.diagnostics.set("outputs", R.ANOTHER_PUBLISHER, f"another publisher on {self.command_pub.topic_name}: "
+                                 + ", ".join(sorted(set(others))))
+            self.get_logger().warn(f"another publisher on {self.command_pub.topic_name}: {', '.join(others)}",
+                                   throttle_duration_sec=10.0)
+        else:
+            self.diagnostics.set("outputs", R.OK, "sole publisher of the wheel commands")
+
+
+def _message(out: TrackerOutput) -> str:
+    if out.reason == R.OK:
+        return "tracking, compensated"
+    if out.reason == R.UNCOMPENSATED:
+        return "tracking WITHOUT compensation: disturbance estimate missing, stale or rejected"
+    return f"braking: {R.REASONS.get(out.reason, R.REASONS[R.EXCEPTION]).meaning}" if out.braking else out.reason
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,10 +1,16 @@
 """``observer_node``: a lumped-disturbance observer (AVPSMO by default) as a ROS 2 node.
 
-Subscribes ``odom`` (the pose z) and ``wheel_commands`` (sensor_msgs/JointState,
-the wheel speeds v applied; remap it to a real base's ``/joint_states`` to
-use measured speeds); publishes ``disturbance_estimate``
-(geometry_msgs/TwistStamped: f_hat in ``base_link`` as linear.x, linear.y,
-angular.z, stamped like the odometry it used) and ``diagnostics``.
+Subscribes ``odom`` (the pose z) and the applied wheel speeds v: the MPC's
+``wheel_commands`` by default, or a base driver's measured ``joint_states``
+(``wheel_input: joint_states``); publishes ``disturbance_estimate``
+(geometry_msgs/TwistStamped: f_hat in ``base_frame`` as linear.x, linear.y,
+angular.z, stamped like the odometry it used) and the 1 Hz ``/diagnostics``
+summary (reason counts, input rates, adaptive gains, resets).
+
+Every input passes the core's input gate; the observer steps by the core's
+one rule (first sample, dt from stamps, gaps and a clock that goes back
+restart it); a non-finite or implausible estimate restarts it and nothing
+is published for that sample, so the MPC runs uncompensated and says so.
 
 Lockstep mode: odometry stamped ``t_k`` is processed once the wheel command
 stamped ``t_{k-1}`` (the one applied over the last sample) has arrived, so a
@@ -13,30 +19,26 @@ run does not depend on message arrival order.
 
 from __future__ import annotations
 
-import math
+import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import JointState
 
-from mwmr_control.nodes.conversions import (
-    NS_PER_S,
-    contract_qos,
-    make_diagnostics,
-    make_twist_stamped,
-    odometry_to_arrays,
-    sensor_qos,
-    valid_wheels,
-)
+from mwmr_control import reasons as R
+from mwmr_control.compensation import WheelLimits
+from mwmr_control.input_gate import GateConfig, InputGate
+from mwmr_control.model import MecanumParams
+from mwmr_control.nodes.conversions import contract_qos, make_twist_stamped, odometry_sample, wheel_sample
+from mwmr_control.nodes.diagnostics import DiagnosticsReporter
 from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
-from mwmr_control.observers import make_observer
-
-MAX_GAP_S = 1.0  # a longer gap between odometry samples restarts the observer
+from mwmr_control.observers import OBSERVERS, make_observer
+from mwmr_control.stepping import ObserverStepper, StepperConfig
 
 
 class ObserverNode(ExplainedParameters, Node):
@@ -46,61 +48,95 @@ class ObserverNode(ExplainedParameters, Node):
         super().__init__("observer_node")
         # Every law's block is declared (so one file can hold them all); `observer` picks the one that runs.
         self.sections = declare_schema(self, OBSERVER_NODE)
-        self.options: ObserverNodeOptions = self.sections[""].build()
-        self.name_ = self.options.observer
-        self.wheel_joints = list(self.options.wheel_joint_names)
-        self.lockstep = self.options.lockstep
-        self.observer = self._build_observer()
-        install_validator(self, self.sections.values(), self._reconfigure)
+        self.options: ObserverNodeOptions = self.sections[ObserverNodeOptions].build()
+        o = self.options
+        self.name_ = o.observer
+        self.wheel_joints = list(o.wheel_joint_names)
+        self.lockstep = o.lockstep
+        self._build()
         qos = contract_qos(self.lockstep)
-        self.create_subscription(Odometry, "odom", self._on_odom, sensor_qos(self.options.odom_best_effort,
-                                                                             self.lockstep))
-        self.create_subscription(JointState, "wheel_commands", self._on_wheels, qos)
-        self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", qos)
+        overridable = QoSOverridingOptions.with_default_policies()
+        self.create_subscription(Odometry, "odom", self._on_odom, qos, qos_overriding_options=overridable)
+        wheel_topic = "wheel_commands" if o.wheel_input == "commands" else "joint_states"
+        self.create_subscription(JointState, wheel_topic, self._on_wheels, qos, qos_overriding_options=overridable)
+        self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos,
+                                                  qos_overriding_options=overridable)
+        self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s)
+        install_validator(self, self.sections.values(), self._reconfigure)
         refuse_unknown_parameters(self)
-        self._wheels = np.zeros(4)
-        self._wheel_received = None
-        self._commands: dict[int, np.ndarray] = {}
-        self._pending: dict[int, np.ndarray] = {}
+        self.get_logger().info(f"observer_node up: {self.name_}, {'lockstep' if self.lockstep else 'real-time'}, "
+                               f"wheel input from {wheel_topic}")
+
+    # ------------------------------------------------------------ configuration
+    def _build(self) -> None:
+        robot, limits = self.sections[MecanumParams].build(), self.sections[WheelLimits].build()
+        config_type = OBSERVERS[self.name_][1]
+        config = self.sections[config_type].build() if config_type in self.sections else None
+        self.observer = make_observer(self.name_, robot, config)
+        self.gate = InputGate(self.sections[GateConfig].build(), robot, limits, self.options.odom_frame,
+                              self.options.base_frame)
+        self.stepper = ObserverStepper(self.sections[StepperConfig].build())
+        self._wheels: np.ndarray | None = None
+        self._wheels_received: float | None = None
+        self._commands: dict[int, np.ndarray] = {}  # lockstep: command by stamp
+        self._pending: dict[int, np.ndarray] = {}  # lockstep: odometry waiting for its input command
         self._last_stamp: int | None = None
-        self.get_logger().info(f"observer_node up: {self.name_}, {'lockstep' if self.lockstep else 'real-time'}")
 
-    def _build_observer(self):
-        section = self.sections.get(f"{self.name_}.")
-        config = section.build() if section is not None else None
-        return make_observer(self.name_, self.sections["robot."].build(), config)
-
-    def _reconfigure(self, touched: set[str]) -> None:
-        """Apply new gains of the running law; its adaptive gains and internal states restart."""
-        self.options = self.sections[""].build()
-        if f"{self.name_}." not in touched:
+    def _reconfigure(self, touched: set[type]) -> None:
+        """New gains restart the observer (its adaptive gains and states); new timeouts apply at once."""
+        self.options = self.sections[ObserverNodeOptions].build()
+        if touched <= {GateConfig}:
+            self.gate.config = self.sections[GateConfig].build()
             return
-        self.observer = self._build_observer()
-        self._last_stamp = None
+        self._build()
         self.get_logger().info("parameters changed: observer restarted")
 
+    def _restart(self, reason: str) -> None:
+        self.observer.reset()
+        self.stepper.reset()
+        self.diagnostics.count(reason)
+
+    # ------------------------------------------------------------------ inputs
+    def _now_ns(self) -> int | None:
+        return None if self.lockstep else self.get_clock().now().nanoseconds
+
     def _on_wheels(self, msg: JointState) -> None:
-        parsed = valid_wheels(msg, self.wheel_joints, self.get_logger(), "wheel speeds")
-        if parsed is None:
+        self.diagnostics.arrived("wheels")
+        sample = wheel_sample(msg)
+        # Commands are not sensor samples: the newest one is what is applied, whatever its stamp source
+        # (the MPC stamps brakes with its clock and steps with odometry stamps).
+        now = self._now_ns() if self.options.wheel_input == "joint_states" else None
+        if self.options.wheel_input == "commands":
+            self.gate.forget_stamps("wheels")
+        verdict = self.gate.judge_wheels(sample, self.wheel_joints, now)
+        if not verdict.accepted:
+            self.diagnostics.count(verdict.reason)
+            self.diagnostics.set("inputs", verdict.reason, f"wheel speeds rejected: {verdict.reason}")
             return
-        stamp, wheels = parsed
-        self._wheels = wheels
-        self._wheel_received = self.get_clock().now()
+        self._wheels, self._wheels_received = verdict.value, time.monotonic()
         if self.lockstep:
-            self._commands[stamp] = wheels
+            self._commands[sample.stamp_ns] = verdict.value
             self._drain()
 
     def _on_odom(self, msg: Odometry) -> None:
-        stamp, pose, _ = odometry_to_arrays(msg)
-        if not np.all(np.isfinite(pose)):
-            self.get_logger().error("ignoring non-finite odometry", throttle_duration_sec=5.0)
+        self.diagnostics.arrived("odom")
+        sample = odometry_sample(msg)
+        verdict = self.gate.judge_odometry(sample, self._now_ns())
+        self.diagnostics.count(verdict.reason)
+        if not verdict.accepted:
+            self.diagnostics.set("inputs", verdict.reason, f"odometry rejected: {verdict.reason}")
             return
+        if verdict.reason == R.RELOCALISED:
+            self._restart(R.RELOCALISED)
         if self.lockstep:
-            self._pending[stamp] = pose
+            self._pending[sample.stamp_ns] = verdict.value
             self._drain()
-        else:
-            self._process(stamp, pose, self._wheels)
+            return
+        if self._wheels is None or time.monotonic() - self._wheels_received > self.gate.config.wheel_timeout_s:
+            self._restart(R.WHEELS_STALE)  # integrating with stale wheel speeds would invent a disturbance
+            self.diagnostics.set("estimate", R.WHEELS_STALE, "no estimate: wheel speeds missing or stale")
+            return
+        self._process(sample.stamp_ns, verdict.value, self._wheels)
 
     def _drain(self) -> None:
         """Lockstep: process buffered odometry in stamp order once its input command is known."""
@@ -117,40 +153,30 @@ class ObserverNode(ExplainedParameters, Node):
                 del self._commands[old]
             self._process(stamp, pose, wheels)
 
+    # --------------------------------------------------------------- estimate
     def _process(self, stamp: int, pose: np.ndarray, wheels: np.ndarray) -> None:
-        if self._last_stamp is None:
-            dt = None
-        else:
-            dt = (stamp - self._last_stamp) / NS_PER_S
-        if dt is not None and (dt <= 0.0 or dt > MAX_GAP_S):
-            self.get_logger().warn(f"odometry gap of {dt:.3f} s: restarting the observer")
-            self.observer.reset()
-            dt = None
-        if dt is None:
-            estimate = self.observer.update(pose, wheels, 0.0) if not self.observer.initialised else np.zeros(3)
-        else:
-            estimate = self.observer.update(pose, wheels, dt)
+        decision = self.stepper.step(stamp)
         self._last_stamp = stamp
-        if not np.all(np.isfinite(estimate)):
-            self.get_logger().error("observer diverged (non-finite estimate): restarting it")
+        if decision.restart:
+            if decision.reason != R.OBSERVER_FIRST_SAMPLE:
+                self.get_logger().warn(f"{decision.reason}: restarting the observer")
+            self.diagnostics.count(decision.reason)
             self.observer.reset()
+            estimate = self.observer.update(pose, wheels, 0.0)  # starts at the measured pose: estimate 0
+        else:
+            estimate = self.observer.update(pose, wheels, decision.dt_s)
+        verdict = self.gate.judge_estimate_value(estimate)
+        if not verdict.accepted:
+            self.get_logger().error(f"observer estimate {verdict.reason}: restarting it", throttle_duration_sec=2.0)
+            self._restart(R.OBSERVER_RESET_DIVERGENCE)
+            self.diagnostics.set("estimate", R.OBSERVER_RESET_DIVERGENCE, "observer restarted: estimate was "
+                                 "non-finite or implausible")
             return
-        self.estimate_pub.publish(make_twist_stamped(stamp, estimate))
-        self._publish_diagnostics(stamp, estimate)
-
-    def _publish_diagnostics(self, stamp: int, estimate: np.ndarray) -> None:
-        level, message = DiagnosticStatus.OK, f"{self.name_} estimating"
-        values = {"stamp_ns": stamp, "estimate_norm": f"{math.sqrt(float(estimate @ estimate)):.6g}",
-                  "sliding_variable": " ".join(f"{v:.6g}" for v in self.observer.sliding_variable)}
-        if self._wheel_received is not None and not self.lockstep:
-            age = (self.get_clock().now() - self._wheel_received).nanoseconds / NS_PER_S
-            values["wheel_input_age_s"] = f"{age:.4f}"
-            if age > self.options.wheel_timeout_s:
-                level, message = DiagnosticStatus.WARN, "wheel-speed input is stale"
-        for key, gains in self.observer.gains().items():
-            values[key] = " ".join(f"{g:.6g}" for g in gains)
-        self.diag_pub.publish(make_diagnostics(self.get_clock().now().to_msg(), "mwmr/observer", level, message,
-                                               values))
+        self.estimate_pub.publish(make_twist_stamped(stamp, estimate, self.options.base_frame))
+        self.diagnostics.set("estimate", R.OK, f"{self.name_} estimating", stamp_ns=stamp,
+                             estimate=estimate.tolist(), sliding_variable=self.observer.sliding_variable.tolist(),
+                             resets=getattr(self.observer, "resets", 0),
+                             **{k: v for k, v in self.observer.gains().items()})
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,10 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mwmr_control.compensation import WheelLimits
+from mwmr_control.input_gate import GateConfig
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS, MecanumParams
 from mwmr_control.mpc import MpcConfig
 from mwmr_control.observers import OBSERVERS
 from mwmr_control.schema import NodeSchema, Section, param, validate_fields
+from mwmr_control.stepping import StepperConfig
 from mwmr_control.validation import ConfigError
 
 WHEEL_NAMES_TEXT = "wheel joint names in the core's order front-left, front-right, rear-left, rear-right"
@@ -26,27 +28,41 @@ def require_distinct_joints(name: str, joints: tuple[str, ...]) -> None:
         raise ConfigError(f"{name} = {list(joints)!r} is invalid: allowed 4 distinct, non-empty names")
 
 
+FRAME_TEXT = ("frame of the poses (odometry header, reference); inputs in another frame are refused",
+              "body frame (odometry child frame, estimates, twist output); inputs in another frame are refused")
+
+
 @dataclass(frozen=True)
 class MpcNodeOptions:
-    """Top-level options of ``mpc_node``."""
+    """Top-level options of ``mpc_node`` (the input gate's timeouts and margins are their own section)."""
 
     lockstep: bool = param(False, "lockstep simulation: answer each odometry once the reference and estimate "
                            "stamped like it have arrived (mwmr sim sets it)", read_only=True)
     use_estimate: bool = param(True, "feed the disturbance estimate forward (false: plain MPC)")
-    odom_timeout_s: float = param(0.5, "real-time mode: odometry older than this stops the wheels", "s",
-                                  lower=0.01, upper=60.0)
-    reference_timeout_s: float = param(1.0, "real-time mode: a reference older than this stops the wheels", "s",
-                                       lower=0.01, upper=60.0)
-    estimate_timeout_s: float = param(0.5, "real-time mode: an estimate older than this is not fed forward", "s",
-                                      lower=0.01, upper=60.0)
-    odom_best_effort: bool = param(False, "subscribe to odom best-effort (for drivers publishing so)", read_only=True)
+    autostart: bool = param(True, "configure and activate at start-up (false: wait for a lifecycle manager: "
+                            "configure, then activate)", read_only=True)
+    inactive_output: str = param("zeros", "what the command outputs carry while not active: zeros (every T/2) or "
+                                 "nothing", choices=("zeros", "nothing"))
+    publish_wheel_commands: bool = param(True, "publish sensor_msgs/JointState wheel speeds on wheel_commands",
+                                         read_only=True)
     publish_controller_commands: bool = param(
         False, "also publish std_msgs/Float64MultiArray on controller_commands for a ros2_control "
         "JointGroupVelocityController, in controller_joint_names order", read_only=True)
+    twist_output: str = param("none", "also publish the final command as a body twist J_r w on cmd_vel "
+                              "(mecanum_drive_controller, Ridgeback-style bases): none, twist_stamped or twist",
+                              choices=("none", "twist_stamped", "twist"), read_only=True)
     wheel_joint_names: tuple[str, ...] = param(DEFAULT_WHEEL_JOINTS, WHEEL_NAMES_TEXT, length=4, read_only=True)
     controller_joint_names: tuple[str, ...] = param(
         DEFAULT_WHEEL_JOINTS, "joint order of the controller_commands array (a permutation of wheel_joint_names)",
         length=4, read_only=True)
+    odom_frame: str = param("odom", FRAME_TEXT[0], read_only=True)
+    base_frame: str = param("base_link", FRAME_TEXT[1], read_only=True)
+    hardware_id: str = param("mwmr", "hardware_id of the /diagnostics statuses (name your base)", read_only=True)
+    diagnostics_period_s: float = param(1.0, "period of the /diagnostics summary", "s", lower=0.1, upper=60.0,
+                                        read_only=True)
+    publish_step_status: bool = param(True, "publish mpc/torque (the QP's u) and mpc/status (reason, solver "
+                                      "status and times) at every control step, for logs and reports",
+                                      read_only=True)
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -58,17 +74,22 @@ class MpcNodeOptions:
 
 @dataclass(frozen=True)
 class ObserverNodeOptions:
-    """Top-level options of ``observer_node``."""
+    """Top-level options of ``observer_node`` (timeouts and margins: the input gate's section)."""
 
     observer: str = param("avpsmo", "which observer runs: avpsmo (the paper's), dpsmo, smdo, atsmdo, neso or none; "
                           "its gains are the block of the same name", choices=tuple(OBSERVERS), read_only=True)
     lockstep: bool = param(False, "lockstep simulation: process odometry t_k once the wheel command of t_(k-1) has "
                            "arrived (mwmr sim sets it)", read_only=True)
+    wheel_input: str = param("commands", "where the applied wheel speeds v come from: commands (the MPC's "
+                             "wheel_commands) or joint_states (a base driver's measured wheels, topic joint_states)",
+                             choices=("commands", "joint_states"), read_only=True)
     wheel_joint_names: tuple[str, ...] = param(DEFAULT_WHEEL_JOINTS, WHEEL_NAMES_TEXT + ", picked by name from the "
-                                               "wheel_commands JointState", length=4, read_only=True)
-    odom_best_effort: bool = param(False, "subscribe to odom best-effort (for drivers publishing so)", read_only=True)
-    wheel_timeout_s: float = param(0.5, "real-time mode: wheel speeds older than this are reported stale", "s",
-                                   lower=0.01, upper=60.0)
+                                               "JointState", length=4, read_only=True)
+    odom_frame: str = param("odom", FRAME_TEXT[0], read_only=True)
+    base_frame: str = param("base_link", FRAME_TEXT[1], read_only=True)
+    hardware_id: str = param("mwmr", "hardware_id of the /diagnostics statuses (name your base)", read_only=True)
+    diagnostics_period_s: float = param(1.0, "period of the /diagnostics summary", "s", lower=0.1, upper=60.0,
+                                        read_only=True)
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -100,15 +121,16 @@ MPC_NODE = NodeSchema(
     "mpc_node",
     "AVPSMO-MPC wheel-speed controller. Horizons, sample time and robot geometry are read-only; weights, "
     "bounds, limits and timeouts can change live (validated, refused with the reason).",
-    (Section("", MpcNodeOptions), Section("robot.", MecanumParams), Section("mpc.", MpcConfig),
-     Section("limits.", WheelLimits)),
+    (Section("", MpcNodeOptions), Section("", GateConfig), Section("robot.", MecanumParams),
+     Section("mpc.", MpcConfig), Section("limits.", WheelLimits)),
 )
 
 OBSERVER_NODE = NodeSchema(
     "observer_node",
     "Lumped-disturbance observer. `observer` picks the law; each law's gains are the block of its name "
     "(defaults: the paper's §6.2 values).",
-    (Section("", ObserverNodeOptions), Section("robot.", MecanumParams),
+    (Section("", ObserverNodeOptions), Section("", GateConfig), Section("", StepperConfig),
+     Section("robot.", MecanumParams), Section("limits.", WheelLimits),
      *(Section(f"{name}.", config) for name, (_, config) in OBSERVERS.items() if name != "none")),
 )
 

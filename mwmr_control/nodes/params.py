@@ -178,28 +178,28 @@ def _coerce_override(node: Node, name: str, spec: Spec) -> None:
         node._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value])
 
 
-def declare_schema(node: Node, node_schema: NodeSchema, defaults: dict[str, Any] | None = None,
-                   skip: Iterable[str] = ()) -> dict[str, ConfigSection]:
-    """Declare every section of a node's schema; returns them by prefix.
+def declare_schema(node: Node, node_schema: NodeSchema, defaults: dict[type, Any] | None = None,
+                   skip: Iterable[type] = ()) -> dict[type, ConfigSection]:
+    """Declare every section of a node's schema; returns them by config type.
 
     Parameters
     ----------
-    defaults : dict of prefix to config instance, optional
+    defaults : dict of config type to instance, optional
         Declared defaults per section (otherwise the dataclass defaults).
-    skip : iterable of str
-        Prefixes not declared here (a node declares them itself later).
+    skip : iterable of config types
+        Sections not declared here (a node declares them itself later).
     """
     defaults = defaults or {}
     skipped = set(skip)
-    return {s.prefix: ConfigSection(node, s.prefix, s.config_type, defaults.get(s.prefix))
-            for s in node_schema.sections if s.prefix not in skipped}
+    return {s.config_type: ConfigSection(node, s.prefix, s.config_type, defaults.get(s.config_type))
+            for s in node_schema.sections if s.config_type not in skipped}
 
 
 def install_validator(node: Node, sections: Iterable[ConfigSection], on_change: Callable[[set[str]], None]) -> None:
     """Validate every live change with the dataclasses; refuse with the reason; then apply.
 
-    ``on_change`` receives the set of section prefixes that changed, after the
-    new values are stored.
+    ``on_change`` receives the set of config types whose parameters changed,
+    after the new values are stored.
     """
     sections = list(sections)
 
@@ -217,7 +217,7 @@ def install_validator(node: Node, sections: Iterable[ConfigSection], on_change: 
 
     def applied(params: list[Parameter]) -> None:
         names = {p.name for p in params}
-        touched = {s.prefix for s in sections if names & s.names()}
+        touched = {s.config_type for s in sections if names & s.names()}
         if touched:
             on_change(touched)
 

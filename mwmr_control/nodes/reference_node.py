@@ -40,7 +40,7 @@ class ReferenceNode(ExplainedParameters, Node):
 
     def __init__(self) -> None:
         super().__init__("reference_node")
-        self.options: ReferenceNodeOptions = declare_schema(self, REFERENCE_NODE)[""].build()
+        self.options: ReferenceNodeOptions = declare_schema(self, REFERENCE_NODE)[ReferenceNodeOptions].build()
         self.sample_time_s = self.options.sample_time_s
         self.steps = self.options.horizon_steps
         self.frame_id = self.options.frame_id

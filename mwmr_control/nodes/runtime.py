@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import threading
+import traceback
 from pathlib import Path
 from typing import Callable
 
@@ -13,17 +15,27 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from mwmr_control.share import load_yaml_mapping
 from mwmr_control.validation import ConfigError
+
+#: How long one executor wait lasts: the loop notices a stop request within this time [s].
+SPIN_TIMEOUT_S = 0.05
 
 
 def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Create the node with ``factory`` and spin until shutdown; return the exit code.
 
-    A configuration error is one line on stderr and exit code 2; Ctrl-C,
-    SIGTERM (rclpy's signal handlers shut the context down) and an external
-    shutdown end with code 0 and no traceback.
+    * A configuration error (bad parameter, unknown key, broken YAML file) is
+      one line on stderr and exit code 2.
+    * SIGINT and SIGTERM only set a flag (rclpy's own handlers would shut the
+      context down before the node could say goodbye); the loop notices within
+      50 ms, the node's ``leave(reason)`` hook runs while the context is still
+      alive (``mpc_node`` puts zero on every command output there), then the
+      node is destroyed: exit code 0.
+    * An exception escaping a callback also runs ``leave`` first, then exits 1
+      with the traceback in the log.
     """
     argv = sys.argv if argv is None else argv
     problem = params_file_problem(argv)
@@ -31,27 +43,39 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
         print(f"{name}: refusing to start: {problem}", file=sys.stderr, flush=True)
         return 2
     try:
-        rclpy.init(args=argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as exc:  # what rcl's own parser refuses (e.g. an empty list in a parameter file)
         print(f"{name}: refusing to start: {str(exc).splitlines()[0]}", file=sys.stderr, flush=True)
         return 2
+    stop = _stop_on_signals()
     node = None
     code = 0
+    reason = "shutdown requested"
     try:
         node = factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        # Short waits: the loop notices a shutdown (signal, request_shutdown) within 0.1 s
-        # even if a wake-up of the wait set is missed.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        if stop.is_set():
+            reason = f"signal {stop.signal_name}"
     except ConfigError as exc:
         print(f"{name}: refusing to start: {exc}", file=sys.stderr, flush=True)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
+    except Exception as exc:  # noqa: BLE001 - last line of defence: stop the wheels, then report
+        reason = f"unexpected {type(exc).__name__}"
+        traceback.print_exc()
+        code = 1
     finally:
         _exit_guard(lambda: code if getattr(node, "exit_code", None) is None else node.exit_code)
+        leave = getattr(node, "leave", None)
+        if leave is not None and rclpy.ok():
+            try:
+                leave(reason)
+            except Exception:  # noqa: BLE001 - never let the goodbye mask the exit
+                traceback.print_exc()
         exit_code = getattr(node, "exit_code", None)
         if exit_code is not None:
             code = exit_code
@@ -63,6 +87,24 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
         if rclpy.ok():
             rclpy.try_shutdown()
     return code
+
+
+class _StopFlag(threading.Event):
+    signal_name = ""
+
+
+def _stop_on_signals() -> _StopFlag:
+    """SIGINT and SIGTERM set the returned flag (and name the signal)."""
+    flag = _StopFlag()
+
+    def handler(signum: int, frame: object) -> None:  # noqa: ARG001 - signal API
+        flag.signal_name = signal.Signals(signum).name
+        flag.set()
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+    return flag
 
 
 def params_file_problem(argv: list[str]) -> str | None:

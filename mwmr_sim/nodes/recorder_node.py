@@ -69,7 +69,7 @@ class RecorderNode(ExplainedParameters, Node):
 
     def __init__(self) -> None:
         super().__init__("recorder_node")
-        options: RecorderOptions = declare_schema(self, RECORDER_NODE)[""].build()
+        options: RecorderOptions = declare_schema(self, RECORDER_NODE)[RecorderOptions].build()
         refuse_unknown_parameters(self)
         path = Path(options.output)
         if path.exists():

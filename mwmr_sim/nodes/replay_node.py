@@ -54,7 +54,7 @@ class ReplayNode(ExplainedParameters, Node):
 
     def __init__(self) -> None:
         super().__init__("replay_node")
-        self.options: ReplayOptions = declare_schema(self, REPLAY_NODE)[""].build()
+        self.options: ReplayOptions = declare_schema(self, REPLAY_NODE)[ReplayOptions].build()
         refuse_unknown_parameters(self)
         path = self.options.input
         if not path:

@@ -47,7 +47,7 @@ LOOP = [
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
 DISCOVERY_TIMEOUT_S = 60.0
 RECORDED = ["/odom", "/wheel_commands", "/reference/trajectory", "/reference/odom", "/disturbance_estimate",
-            "/sim/disturbance", "/mpc/torque", "/diagnostics", "/clock"]
+            "/sim/disturbance", "/mpc/torque", "/mpc/status", "/diagnostics", "/clock"]
 
 
 def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lockstep: bool,
