@@ -13,8 +13,8 @@ can change the structure of what reaches the solver.
 
 Times are integer nanoseconds. ``now_ns`` is the node's clock; it is
 ``None`` in lockstep simulation, where the exact-stamp synchronizer rules:
-there a run starts at stamp 0 and only frozen or backwards stamps are
-refused.
+there a run starts at stamp 0, a repeated stamp is refused and a stamp
+before the previous one starts a new time base (a new simulation).
 """
 
 from __future__ import annotations
@@ -215,7 +215,12 @@ class InputGate:
             if stamp_ns == track.last_stamp_ns:
                 return f"{kind}_frozen"
             if stamp_ns < track.last_stamp_ns:
-                return f"{kind}_stamp_backwards"
+                if now_ns is not None:
+                    return f"{kind}_stamp_backwards"
+                # Lockstep has no wall clock to compare with: a stamp before the previous one is a new
+                # simulation (a restart, a replay looping), a new time base, not a fault.
+                if kind == "odom":
+                    self._last_pose, self._candidate = None, []
         return None
 
     def _accept_stamp(self, kind: str, stamp_ns: int) -> None:

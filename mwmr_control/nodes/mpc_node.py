@@ -21,9 +21,10 @@ true does both at start-up, as ``ros2 run`` and ``mwmr sim`` expect).
 
 Lockstep mode: the command for the odometry stamped ``t_k`` is computed once
 the reference and (if used) the estimate stamped ``t_k`` have arrived.
-Real-time mode: a control step runs on an accepted odometry once at least
-0.75 T have passed since the previous one (50 Hz odometry gives 10 Hz
-control), with the newest accepted reference and estimate.
+Real-time mode: a control step runs on the accepted odometry sample nearest
+to T after the previous step (at least T minus half the measured odometry
+period: 50 Hz odometry gives 10 Hz control), with the newest accepted
+reference and estimate.
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ from mwmr_control.reference import resample_horizon
 from mwmr_control.stepping import ExactStampSync
 from mwmr_control.tracker import TrackerOutput, TrackingController
 
-#: A real-time control step runs once this fraction of T has passed since the previous one.
-DECIMATION_FRACTION = 0.75
+#: Weight of the newest interval in the odometry period estimate (exponential average).
+ODOM_PERIOD_WEIGHT = 0.2
 #: How long leaving waits for subscribers to acknowledge the final zero command [s].
 GOODBYE_ACK_S = 0.5
 _REJECTED = object()  # lockstep placeholder for an odometry the gate refused
@@ -209,6 +210,8 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self._estimate: np.ndarray | None = None
         self._estimate_received: float | None = None
         self._last_step_stamp: int | None = None
+        self._last_odom_stamp: int | None = None
+        self._odom_period_s = self.sample_time_s if self.tracker is not None else 0.1
         self._last_sent: tuple[float, int] | None = None  # steady time, stamp of the last command
         self._sync = ExactStampSync(("odom", "reference", "estimate") if self.options.use_estimate
                                     else ("odom", "reference"))
@@ -277,13 +280,21 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             self._brake(verdict.reason, self._now_ns())
             return
         self._pose, self._odom_received = verdict.value, time.monotonic()
+        self._update_odom_period(sample.stamp_ns)
         if self._estop:
             self._brake(R.EMERGENCY_STOP, sample.stamp_ns)
             return
-        if self._last_step_stamp is not None and \
-                sample.stamp_ns - self._last_step_stamp < DECIMATION_FRACTION * self.sample_time_s * NS_PER_S:
-            return  # faster odometry than the control period: step at ~T on the newest sample
+        if self._last_step_stamp is not None and sample.stamp_ns - self._last_step_stamp < \
+                (self.sample_time_s - 0.5 * self._odom_period_s) * NS_PER_S:
+            return  # odometry faster than the control period: step on the sample nearest to T
         self._control(sample.stamp_ns, verdict.value, self._fresh_estimate())
+
+    def _update_odom_period(self, stamp_ns: int) -> None:
+        """Exponential average of the accepted odometry intervals [s], at most T."""
+        if self._last_odom_stamp is not None and stamp_ns > self._last_odom_stamp:
+            dt = min((stamp_ns - self._last_odom_stamp) / NS_PER_S, self.sample_time_s)
+            self._odom_period_s += ODOM_PERIOD_WEIGHT * (dt - self._odom_period_s)
+        self._last_odom_stamp = stamp_ns
 
     def _fresh_estimate(self) -> np.ndarray | None:
         if not self.options.use_estimate or self._estimate is None:
@@ -328,13 +339,22 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             self._control(stamp_ns, pose, inputs.get("estimate"), inputs["reference"])
 
     # ------------------------------------------------------------------ control
+    def _command_stamp(self, stamp_ns: int) -> int:
+        """The stamp of the next command: the odometry it answers, never before the previous command's.
+
+        Brakes are stamped with the node's clock; a later odometry may carry an
+        earlier stamp, and a consumer must never see command stamps go back.
+        """
+        if self.lockstep or self._last_sent is None:
+            return stamp_ns
+        return max(stamp_ns, self._last_sent[1] + 1)
+
     def _elapsed_s(self, stamp_ns: int) -> float:
         """Time since the last command, for the acceleration limit [s].
 
-        Lockstep: the stamp difference (exactly T). Real time: the steady
-        time since it was sent, and not more than the stamp difference when
-        both are stamped by the same source, so a checker reading either
-        clock sees the limit kept.
+        Lockstep: the stamp difference (exactly T). Real time: the steady time
+        since it was sent, and not more than the stamp difference, so a checker
+        reading either clock sees the limit kept.
         """
         if self._last_sent is None:
             return self.sample_time_s
@@ -342,8 +362,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         by_stamp = (stamp_ns - last_stamp) / NS_PER_S
         if self.lockstep:
             return by_stamp if by_stamp > 0 else self.sample_time_s
-        elapsed = time.monotonic() - sent_at
-        return min(elapsed, by_stamp) if by_stamp > 0 else elapsed
+        return max(0.0, min(time.monotonic() - sent_at, by_stamp))
 
     def _control(self, stamp_ns: int, pose: np.ndarray, estimate: np.ndarray | None,
                  reference: ReferenceSample | None = None) -> None:
@@ -359,14 +378,14 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             return
         horizon = resample_horizon(reference.times_s, reference.states, (stamp_ns - reference.stamp_ns) / NS_PER_S,
                                    self.tracker.horizon_length - 1, t)
-        out = self.tracker.step(pose, horizon, estimate, self._elapsed_s(stamp_ns))
         self._last_step_stamp = stamp_ns
-        self._send(out, stamp_ns)
+        stamp_ns = self._command_stamp(stamp_ns)
+        self._send(self.tracker.step(pose, horizon, estimate, self._elapsed_s(stamp_ns)), stamp_ns)
 
     def _brake(self, reason: str, stamp_ns: int | None) -> None:
         if self.tracker is None:
             return
-        stamp_ns = stamp_ns if stamp_ns is not None else self.get_clock().now().nanoseconds
+        stamp_ns = self._command_stamp(stamp_ns if stamp_ns is not None else self.get_clock().now().nanoseconds)
         self._send(self.tracker.brake(self._elapsed_s(stamp_ns), reason), stamp_ns)
 
     def _watchdog(self) -> None:
@@ -421,7 +440,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
 
     def _publish_zero(self, reason: str) -> None:
         """Zero on every command output now (stamped now), whatever the state."""
-        stamp_ns = self.get_clock().now().nanoseconds
+        stamp_ns = self._command_stamp(self.get_clock().now().nanoseconds)
         self._publish_command(np.zeros(4), stamp_ns)
         self._last_sent = (time.monotonic(), stamp_ns)
         self.diagnostics.count(reason)
