@@ -112,3 +112,42 @@ class ExactStampSync:
     def pending(self) -> int:
         """Inputs buffered and not yet released (for tests and diagnostics)."""
         return sum(len(b) for b in self._buffers.values())
+
+
+class ObserverRunner:
+    """An observer behind the one stepping rule and the estimate check: what the node, the batch runner
+    and the log re-run all call.
+
+    Parameters
+    ----------
+    observer : DisturbanceObserver
+    stepper : ObserverStepper
+    gate : InputGate
+        Judges the observer's own output (finite, within what the wheels could compensate).
+    """
+
+    def __init__(self, observer: Any, stepper: ObserverStepper, gate: Any) -> None:
+        self.observer, self.stepper, self.gate = observer, stepper, gate
+
+    def restart(self) -> None:
+        """Forget the observer's state; the next sample starts it at the measured pose."""
+        self.observer.reset()
+        self.stepper.reset()
+
+    def update(self, stamp_ns: int, pose: Any, wheels: Any) -> tuple[str, Any]:
+        """One accepted odometry sample with the wheel speeds applied since the previous one.
+
+        Returns ``(reason, estimate (3,) or None)``: ``None`` when the estimate
+        was refused (the observer is restarted and nothing is published).
+        """
+        decision = self.stepper.step(stamp_ns)
+        if decision.restart:
+            self.observer.reset()
+            estimate = self.observer.update(pose, wheels, 0.0)  # starts at the measured pose: estimate 0
+        else:
+            estimate = self.observer.update(pose, wheels, decision.dt_s)
+        verdict = self.gate.judge_estimate_value(estimate)
+        if not verdict.accepted:
+            self.restart()
+            return R.OBSERVER_RESET_DIVERGENCE, None
+        return decision.reason, verdict.value

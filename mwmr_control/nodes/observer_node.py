@@ -38,7 +38,7 @@ from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
 from mwmr_control.observers import OBSERVERS, make_observer
-from mwmr_control.stepping import ObserverStepper, StepperConfig
+from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
 
 
 class ObserverNode(ExplainedParameters, Node):
@@ -75,7 +75,7 @@ class ObserverNode(ExplainedParameters, Node):
         self.observer = make_observer(self.name_, robot, config)
         self.gate = InputGate(self.sections[GateConfig].build(), robot, limits, self.options.odom_frame,
                               self.options.base_frame)
-        self.stepper = ObserverStepper(self.sections[StepperConfig].build())
+        self.runner = ObserverRunner(self.observer, ObserverStepper(self.sections[StepperConfig].build()), self.gate)
         self._wheels: np.ndarray | None = None
         self._wheels_received: float | None = None
         self._commands: dict[int, np.ndarray] = {}  # lockstep: command by stamp
@@ -92,8 +92,7 @@ class ObserverNode(ExplainedParameters, Node):
         self.get_logger().info("parameters changed: observer restarted")
 
     def _restart(self, reason: str) -> None:
-        self.observer.reset()
-        self.stepper.reset()
+        self.runner.restart()
         self.diagnostics.count(reason)
 
     # ------------------------------------------------------------------ inputs
@@ -155,23 +154,17 @@ class ObserverNode(ExplainedParameters, Node):
 
     # --------------------------------------------------------------- estimate
     def _process(self, stamp: int, pose: np.ndarray, wheels: np.ndarray) -> None:
-        decision = self.stepper.step(stamp)
+        reason, estimate = self.runner.update(stamp, pose, wheels)
         self._last_stamp = stamp
-        if decision.restart:
-            if decision.reason != R.OBSERVER_FIRST_SAMPLE:
-                self.get_logger().warn(f"{decision.reason}: restarting the observer")
-            self.diagnostics.count(decision.reason)
-            self.observer.reset()
-            estimate = self.observer.update(pose, wheels, 0.0)  # starts at the measured pose: estimate 0
-        else:
-            estimate = self.observer.update(pose, wheels, decision.dt_s)
-        verdict = self.gate.judge_estimate_value(estimate)
-        if not verdict.accepted:
-            self.get_logger().error(f"observer estimate {verdict.reason}: restarting it", throttle_duration_sec=2.0)
-            self._restart(R.OBSERVER_RESET_DIVERGENCE)
-            self.diagnostics.set("estimate", R.OBSERVER_RESET_DIVERGENCE, "observer restarted: estimate was "
-                                 "non-finite or implausible")
+        if reason != R.OK:
+            self.diagnostics.count(reason)
+        if estimate is None:
+            self.get_logger().error("observer estimate non-finite or implausible: restarting it",
+                                    throttle_duration_sec=2.0)
+            self.diagnostics.set("estimate", reason, "observer restarted: estimate was non-finite or implausible")
             return
+        if reason in (R.OBSERVER_GAP, R.OBSERVER_CLOCK_BACK):
+            self.get_logger().warn(f"{reason}: observer restarted")
         self.estimate_pub.publish(make_twist_stamped(stamp, estimate, self.options.base_frame))
         self.diagnostics.set("estimate", R.OK, f"{self.name_} estimating", stamp_ns=stamp,
                              estimate=estimate.tolist(), sliding_variable=self.observer.sliding_variable.tolist(),

@@ -18,8 +18,11 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mwmr_control.frames import NS_PER_S
+from mwmr_control.input_gate import GateConfig, InputGate
 from mwmr_control.observers import OBSERVERS, make_observer, observer_config
 from mwmr_control.share import load_yaml_mapping
+from mwmr_control.stepping import ObserverRunner, ObserverStepper
 from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import RunLog
 from mwmr_sim.log_decode import run_log_from_contents
@@ -56,14 +59,14 @@ def rerun_observer(log: RunLog, config_path: Path, scenario: Scenario) -> tuple[
     if name not in OBSERVERS:
         raise ConfigError(f"observer = {name!r} is invalid: allowed {', '.join(OBSERVERS)}")
     observer = make_observer(name, scenario.robot, observer_config(name, data.get(name) or {}))
+    gate = InputGate(GateConfig(), scenario.robot, scenario.limits)
+    runner = ObserverRunner(observer, ObserverStepper(), gate)
     estimates = np.zeros((len(log.time_s), 3))
     applied = np.zeros(4)
-    previous_t = None
     for k, t in enumerate(log.time_s):
-        dt = 0.0 if previous_t is None else t - previous_t
-        estimates[k] = observer.update(log.pose[k], applied, dt if dt > 0 else scenario.sample_time_s)
+        _, estimate = runner.update(int(round(t * NS_PER_S)), log.pose[k], applied)
+        estimates[k] = estimate if estimate is not None else 0.0  # refused: the node published nothing
         applied = log.wheel_command[k]
-        previous_t = t
     return name, estimates
 
 
