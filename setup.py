@@ -8,7 +8,7 @@ PACKAGE = "mwmr_control"
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version="0.2.0",
     packages=[
         "mwmr_control",
         "mwmr_control.nodes",

@@ -5,4 +5,4 @@ The numerical core (``model``, ``mpc``, ``observers``, ``compensation``,
 live in ``mwmr_control.nodes``.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

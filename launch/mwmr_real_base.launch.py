@@ -1,0 +1,73 @@
+"""Drive a real Mecanum base: only the observer and the MPC, wired to the base's own topics.
+
+    ros2 launch mwmr_control mwmr_real_base.launch.py \\
+        namespace:=robot1 odom:=/robot1/odometry/filtered joint_states:=/robot1/joint_states \\
+        wheel_commands:=/robot1/wheel_cmd mpc_params:=/path/my_mpc.yaml observer_params:=/path/my_observer.yaml
+
+    # a base that takes a body twist (mecanum_drive_controller ~/reference, Ridgeback-style cmd_vel):
+    ros2 launch mwmr_control mwmr_real_base.launch.py twist_output:=twist_stamped \\
+        cmd_vel:=/mecanum_drive_controller/reference
+
+The reference comes from ``reference_node`` or your planner on
+``<namespace>/reference/trajectory``. Parameter files are keyed ``/**`` so
+they apply under any namespace; generate complete ones with
+``mwmr params mpc_node --yaml`` and set ``robot.*`` to your base
+(``mwmr identify`` calibrates the geometry from a log).
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+PACKAGE = "mwmr_control"
+EXECUTABLES = ("observer_node", "mpc_node")
+
+#: Launch arguments: (name, default, description). Topic defaults are the package's own names.
+ARGUMENTS = (
+    ("namespace", "", "namespace of both nodes (and of their relative topics)"),
+    ("mpc_params", "", "mpc_node parameter file (default: the installed config/mpc_node.yaml)"),
+    ("observer_params", "", "observer_node parameter file (default: the installed config/observer_node.yaml)"),
+    ("odom", "odom", "the base's odometry (nav_msgs/Odometry): localisation or fused odometry"),
+    ("joint_states", "joint_states", "the base driver's measured wheels (sensor_msgs/JointState)"),
+    ("wheel_commands", "wheel_commands", "where the MPC's wheel speeds go (sensor_msgs/JointState)"),
+    ("controller_commands", "controller_commands", "ros2_control JointGroupVelocityController commands"),
+    ("cmd_vel", "cmd_vel", "body-twist output (with twist_output twist_stamped or twist)"),
+    ("twist_output", "none", "none, twist_stamped or twist"),
+    ("wheel_input", "joint_states", "the observer's wheel input: joint_states (measured) or commands"),
+    ("use_sim_time", "false", "use /clock"),
+)
+
+
+def _nodes(context, *args, **kwargs):
+    """The two nodes, built once the launch arguments are known (an empty file argument means the default)."""
+    share = get_package_share_directory(PACKAGE)
+    value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    common = {"use_sim_time": value["use_sim_time"].lower() == "true"}
+
+    def params(node: str, given: str, extra: dict) -> list:
+        return [given or os.path.join(share, "config", f"{node}.yaml"), {**common, **extra}]
+
+    observer = Node(
+        package=PACKAGE, executable="observer_node", name="observer_node", namespace=value["namespace"],
+        output="screen", parameters=params("observer_node", value["observer_params"],
+                                           {"wheel_input": value["wheel_input"]}),
+        remappings=[("odom", value["odom"]), ("joint_states", value["joint_states"]),
+                    ("wheel_commands", value["wheel_commands"])],
+    )
+    mpc = Node(
+        package=PACKAGE, executable="mpc_node", name="mpc_node", namespace=value["namespace"], output="screen",
+        parameters=params("mpc_node", value["mpc_params"], {"twist_output": value["twist_output"]}),
+        remappings=[("odom", value["odom"]), ("wheel_commands", value["wheel_commands"]),
+                    ("controller_commands", value["controller_commands"]), ("cmd_vel", value["cmd_vel"])],
+    )
+    return [observer, mpc]
+
+
+def generate_launch_description():
+    declared = [DeclareLaunchArgument(name, default_value=default, description=text)
+                for name, default, text in ARGUMENTS]
+    return LaunchDescription([*declared, OpaqueFunction(function=_nodes)])
