@@ -214,3 +214,17 @@ def test_observer_node_estimates_a_constant_disturbance(node_processes, probe_fa
         probe.spin_for(0.01)
     assert probe.spin_until(lambda: len(estimates) >= 40, 10.0)
     np.testing.assert_allclose(estimates[-1], f, atol=1e-9)
+
+
+def test_qos_is_overridable_with_the_standard_parameters(node_processes, probe_factory):
+    """A driver publishing best-effort odometry: `qos_overrides./odom.subscription.reliability`."""
+    from rclpy.qos import ReliabilityPolicy
+
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.mpc_node", "-p", "qos_overrides./odom.subscription.reliability:=best_effort",
+                   domain_id=domain)
+    probe = probe_factory(domain)
+    assert probe.spin_until(lambda: any(i.node_name == "mpc_node" for i in
+                                        probe.node.get_subscriptions_info_by_topic("/odom")), 30.0)
+    info = next(i for i in probe.node.get_subscriptions_info_by_topic("/odom") if i.node_name == "mpc_node")
+    assert info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT

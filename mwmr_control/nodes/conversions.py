@@ -45,13 +45,6 @@ def contract_qos(lockstep: bool, depth: int = 20) -> QoSProfile:
     )
 
 
-def sensor_qos(best_effort: bool, lockstep: bool) -> QoSProfile:
-    """QoS for odometry input: best effort on request, to match drivers that publish so."""
-    if best_effort and not lockstep:
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
-    return contract_qos(lockstep)
-
-
 def stamp_to_ns(stamp: Time) -> int:
     """``builtin_interfaces/Time`` to integer nanoseconds."""
     return stamp_ns(stamp.sec, stamp.nanosec)
@@ -175,21 +168,6 @@ def make_reference_trajectory(
     return msg
 
 
-def reference_trajectory_to_array(msg: MultiDOFJointTrajectory) -> tuple[int, np.ndarray]:
-    """``(stamp_ns, horizon (N, 6))``; headings unwrapped along the horizon."""
-    rows = []
-    for point in msg.points:
-        tf = point.transforms[0]
-        r = tf.rotation
-        vel = point.velocities[0] if point.velocities else Twist()
-        rows.append([tf.translation.x, tf.translation.y, quaternion_to_yaw(r.x, r.y, r.z, r.w),
-                     vel.linear.x, vel.linear.y, vel.angular.z])
-    horizon = np.array(rows, dtype=float).reshape(-1, 6)
-    if len(horizon):
-        horizon[:, 2] = np.unwrap(horizon[:, 2])
-    return stamp_to_ns(msg.header.stamp), horizon
-
-
 # ------------------------------------------------------------- disturbance
 def make_twist_stamped(stamp_ns: int, vector: np.ndarray, frame_id: str = "base_link") -> TwistStamped:
     """``(f_x, f_y, f_w)`` as TwistStamped ``linear.x, linear.y, angular.z``."""
@@ -198,12 +176,6 @@ def make_twist_stamped(stamp_ns: int, vector: np.ndarray, frame_id: str = "base_
     msg.header.frame_id = frame_id
     msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z = (float(v) for v in vector)
     return msg
-
-
-def twist_stamped_to_array(msg: TwistStamped) -> tuple[int, np.ndarray]:
-    """``(stamp_ns, (f_x, f_y, f_w))``."""
-    t = msg.twist
-    return stamp_to_ns(msg.header.stamp), np.array([t.linear.x, t.linear.y, t.angular.z])
 
 
 # ------------------------------------------------------------------ wheels
