@@ -119,7 +119,10 @@ class RecorderNode(ExplainedParameters, Node):
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORDER_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-        channel = self.writer.add_channel(topic, type_name, [_qos_dict(q) for q in offered], definition)
+        # The publisher's own type hash (rosbag2 records it); the installed type description otherwise.
+        live_hash = str(getattr(infos[0], "topic_type_hash", "") or "")
+        channel = self.writer.add_channel(topic, type_name, [_qos_dict(q) for q in offered], definition,
+                                          type_hash=live_hash if live_hash.startswith("RIHS") else None)
         read_stamp = stamp_reader(definition)
 
         def on_message(data: bytes, channel: int = channel) -> None:

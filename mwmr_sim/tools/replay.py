@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mwmr replay", description=__doc__.split("\n\n")[0].split(": ", 1)[1],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("file", type=Path, help="MCAP log")
+    parser.add_argument("file", type=Path, help="MCAP log, or a rosbag2 folder (metadata.yaml and split .mcap files)")
     parser.add_argument("--rate", type=float, default=1.0, help="playback speed, x real time")
     parser.add_argument("--start", type=float, default=0.0, help="skip the first START seconds of the log")
     parser.add_argument("--end", type=float, default=-1.0, help="stop END seconds after the log's start (<0: end)")

@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "(the same as 'mwmr experiment'). Estimation errors need sim/disturbance in the log.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    parser.add_argument("file", type=Path, help="MCAP log (from mwmr sim --record or mwmr record)")
+    parser.add_argument("file", type=Path, help="MCAP log (mwmr sim, mwmr record) or a rosbag2 folder recorded by "
+                                                "`ros2 bag record -s mcap` (metadata.yaml and its split files)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: <file>_report)")
     parser.add_argument("--scenario", default=None,
                         help="scenario for limits and sample time when the log does not carry one")
