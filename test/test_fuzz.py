@@ -11,13 +11,12 @@ cleared by its service) the controller tracks again within 1 s.
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
 import pytest
 
-from conftest import NodeProcess, next_domain_id
+from conftest import next_domain_id
 from safety_world import World, check_command_stream
 
 pytest.importorskip("rclpy")
@@ -131,7 +130,7 @@ class Fuzzer:
 
 
 @pytest.mark.parametrize("odom_rate_hz", [10.0, 50.0])
-def test_fuzzing_every_input_never_drives_the_wheels_wrong(tmp_path, probe_factory, odom_rate_hz):
+def test_fuzzing_every_input_never_drives_the_wheels_wrong(node_processes, probe_factory, odom_rate_hz):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Bool
     from std_srvs.srv import SetBool
@@ -143,10 +142,10 @@ def test_fuzzing_every_input_never_drives_the_wheels_wrong(tmp_path, probe_facto
     from mwmr_control.nodes.conversions import contract_qos
 
     domain = next_domain_id()
-    mpc = NodeProcess([sys.executable, "-m", "mwmr_control.nodes.mpc_node", "--ros-args", "-p",
-                       "diagnostics_period_s:=0.5"], domain, tmp_path / "mpc.log")
-    observer = NodeProcess([sys.executable, "-m", "mwmr_control.nodes.observer_node", "--ros-args", "-p",
-                            "observer:=neso", "-r", "wheel_commands:=/observer/wheels"], domain, tmp_path / "obs.log")
+    mpc = node_processes("mwmr_control.nodes.mpc_node", "-p", "diagnostics_period_s:=0.5", domain_id=domain,
+                         name="mpc")
+    observer = node_processes("mwmr_control.nodes.observer_node", "-p", "observer:=neso", "-r",
+                              "wheel_commands:=/observer/wheels", domain_id=domain, name="observer")
     probe = probe_factory(domain)
     world = World(probe, odom_rate_hz=odom_rate_hz)
     world.send_estimate = False  # the observer estimates

@@ -19,9 +19,9 @@ from mwmr_control.compensation import WheelLimits  # noqa: E402
 MPC = [sys.executable, "-m", "mwmr_control.nodes.mpc_node", "--ros-args"]
 
 
-def start_world(tmp_path, probe_factory, *params: str, odom_rate_hz: float = 10.0, name: str = "mpc"):
+def start_world(node_processes, probe_factory, *params: str, odom_rate_hz: float = 10.0, name: str = "mpc"):
     domain = next_domain_id()
-    node = NodeProcess([*MPC, *params], domain, tmp_path / f"{name}.log")
+    node = node_processes("mwmr_control.nodes.mpc_node", *params, domain_id=domain, name=name)
     probe = probe_factory(domain)
     world = World(probe, odom_rate_hz=odom_rate_hz)
     assert probe.spin_until(world.matched, 30.0), node.output()
@@ -33,13 +33,13 @@ def moving(world: World) -> bool:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_puts_zero_on_every_command_output_and_exits_0(tmp_path, probe_factory, sig):
+def test_a_signal_puts_zero_on_every_command_output_and_exits_0(node_processes, probe_factory, sig):
     from std_msgs.msg import Float64MultiArray
     from geometry_msgs.msg import TwistStamped
 
     from mwmr_control.nodes.conversions import contract_qos
 
-    node, probe, world = start_world(tmp_path, probe_factory, "-p", "publish_controller_commands:=true",
+    node, probe, world = start_world(node_processes, probe_factory, "-p", "publish_controller_commands:=true",
                                      "-p", "twist_output:=twist_stamped")
     arrays, twists = [], []
     probe.node.create_subscription(Float64MultiArray, "controller_commands", lambda m: arrays.append(list(m.data)),
@@ -61,11 +61,11 @@ def test_a_signal_puts_zero_on_every_command_output_and_exits_0(tmp_path, probe_
     assert "Traceback" not in node.output()
 
 
-def test_deactivation_zeroes_the_wheels_and_autostart_false_waits(tmp_path, probe_factory):
+def test_deactivation_zeroes_the_wheels_and_autostart_false_waits(node_processes, probe_factory):
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState
 
-    node, probe, world = start_world(tmp_path, probe_factory, "-p", "autostart:=false")
+    node, probe, world = start_world(node_processes, probe_factory, "-p", "autostart:=false")
     world.pose = world.pose + np.array([-0.3, 0.2, 0.0])
     change = probe.node.create_client(ChangeState, "/mpc_node/change_state")
     state = probe.node.create_client(GetState, "/mpc_node/get_state")
@@ -91,8 +91,8 @@ def test_deactivation_zeroes_the_wheels_and_autostart_false_waits(tmp_path, prob
 
 
 @pytest.mark.parametrize("rate_hz", [10.0, 50.0])
-def test_acceleration_limit_is_per_second_whatever_the_odometry_rate(tmp_path, probe_factory, rate_hz):
-    node, probe, world = start_world(tmp_path, probe_factory, odom_rate_hz=rate_hz, name=f"mpc{int(rate_hz)}")
+def test_acceleration_limit_is_per_second_whatever_the_odometry_rate(node_processes, probe_factory, rate_hz):
+    node, probe, world = start_world(node_processes, probe_factory, odom_rate_hz=rate_hz, name=f"mpc{int(rate_hz)}")
     world.pose = world.pose + np.array([-1.0, 1.0, 0.5])  # far off: the controller accelerates hard
     probe.spin_for(3.0)
     world.send_odom = False  # and a stop at the end
@@ -106,14 +106,12 @@ def test_acceleration_limit_is_per_second_whatever_the_odometry_rate(tmp_path, p
     assert node.process.poll() is None
 
 
-def test_two_controllers_on_one_domain_are_reported(tmp_path, probe_factory):
-    node, probe, world = start_world(tmp_path, probe_factory)
-    second = NodeProcess([*MPC, "-r", "__node:=mpc_node_b"], probe.context.get_domain_id(), tmp_path / "b.log")
-    try:
-        assert probe.spin_until(lambda: any(d.get("reason") == "another_publisher" for d in world.diagnostics),
-                                20.0), second.output()
-    finally:
-        second.stop()
+def test_two_controllers_on_one_domain_are_reported(node_processes, probe_factory):
+    node, probe, world = start_world(node_processes, probe_factory)
+    second = node_processes("mwmr_control.nodes.mpc_node", "-r", "__node:=mpc_node_b",
+                            domain_id=probe.context.get_domain_id(), name="mpc_b")
+    assert probe.spin_until(lambda: any(d.get("reason") == "another_publisher" for d in world.diagnostics),
+                            20.0), second.output()
 
 
 @pytest.mark.parametrize("text, expected", [
@@ -129,12 +127,16 @@ def test_configuration_cannot_slip(tmp_path, text, expected):
     path = tmp_path / "params.yaml"
     path.write_text(text)
     node = NodeProcess([*MPC, "--params-file", str(path)], next_domain_id(), tmp_path / "bad.log")
-    assert node.process.wait(timeout=60) == 2
+    try:
+        assert node.process.wait(timeout=60) == 2
+    finally:
+        node.stop()
     out = node.output()
     assert expected in out and "Traceback" not in out and len(out.strip().splitlines()) == 1, out
 
 
-def test_observer_refuses_duplicate_joints_and_restarts_once_when_the_clock_goes_back(tmp_path, probe_factory):
+def test_observer_refuses_duplicate_joints_and_restarts_once_when_the_clock_goes_back(node_processes,
+                                                                                      probe_factory):
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
@@ -143,8 +145,8 @@ def test_observer_refuses_duplicate_joints_and_restarts_once_when_the_clock_goes
     from mwmr_control.nodes.conversions import contract_qos, make_joint_state, make_odometry
 
     domain = next_domain_id()
-    node = NodeProcess([sys.executable, "-m", "mwmr_control.nodes.observer_node", "--ros-args", "-p", "lockstep:=true",
-                        "-p", "diagnostics_period_s:=0.2"], domain, tmp_path / "observer.log")
+    node = node_processes("mwmr_control.nodes.observer_node", "-p", "lockstep:=true", "-p",
+                          "diagnostics_period_s:=0.2", domain_id=domain, name="observer")
     probe = probe_factory(domain)
     qos = contract_qos(True)
     odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
@@ -174,4 +176,3 @@ def test_observer_refuses_duplicate_joints_and_restarts_once_when_the_clock_goes
     assert int(counts.get("count wheels_joint_names", 0)) == 1
     assert int(counts.get("count observer_clock_back", 0)) == 1  # once, not at every later sample
     assert node.process.poll() is None
-    node.stop()
