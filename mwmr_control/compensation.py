@@ -8,6 +8,7 @@ coupling constraint ``w1 + w2 = w3 + w4`` (clipping each wheel keeps neither).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,40 @@ def _scale_into(vector: np.ndarray, bound: float) -> tuple[np.ndarray, float]:
     return vector * scale, scale
 
 
+def _peak4(a: float, b: float, c: float, d: float) -> float:
+    """``max |v|`` of four floats, NaN if any is NaN, as ``np.max(np.abs(.))`` (``max`` may skip a NaN)."""
+    total = a + b + c + d
+    if total != total and (a != a or b != b or c != c or d != d):  # a NaN sum: a NaN, or only inf - inf
+        return math.nan
+    return max(abs(a), abs(b), abs(c), abs(d))
+
+
+def limit_wheel_values(
+    wheel_speeds: list[float], previous: list[float], limits: WheelLimits, elapsed_s: float
+) -> tuple[list[float], float, float]:
+    """:func:`limit_wheel_command` on 4 floats: ``(command, speed_scale, acceleration_scale)``.
+
+    The same operations in the same order as the array version of
+    :func:`_scale_into`, written out per wheel on Python floats (the
+    tracker's per-step path: a numpy call on four numbers costs more than
+    the arithmetic).
+    """
+    bound = limits.max_wheel_speed_rad_s
+    w0, w1, w2, w3 = wheel_speeds
+    peak = _peak4(w0, w1, w2, w3)
+    speed_scale = 1.0 if peak <= bound else bound / peak
+    p0, p1, p2, p3 = previous
+    d0, d1, d2, d3 = w0 * speed_scale - p0, w1 * speed_scale - p1, w2 * speed_scale - p2, w3 * speed_scale - p3
+    max_change = limits.max_wheel_acceleration_rad_s2 * max(0.0, float(elapsed_s))
+    change_peak = _peak4(d0, d1, d2, d3)
+    accel_scale = 1.0 if change_peak <= max_change else max_change / change_peak
+    c0, c1, c2, c3 = p0 + accel_scale * d0, p1 + accel_scale * d1, p2 + accel_scale * d2, p3 + accel_scale * d3
+    peak = _peak4(c0, c1, c2, c3)
+    final_scale = 1.0 if peak <= bound else bound / peak
+    command = [c0 * final_scale, c1 * final_scale, c2 * final_scale, c3 * final_scale]
+    return command, speed_scale * final_scale, accel_scale
+
+
 def limit_wheel_command(
     wheel_speeds: np.ndarray, previous: np.ndarray, limits: WheelLimits, elapsed_s: float
 ) -> LimitedCommand:
@@ -102,13 +137,9 @@ def limit_wheel_command(
     elapsed_s : float
         Time since ``previous`` was sent [s] (the sample time in simulation).
     """
-    target, speed_scale = _scale_into(np.asarray(wheel_speeds, dtype=float), limits.max_wheel_speed_rad_s)
-    change = target - previous
-    max_change = limits.max_wheel_acceleration_rad_s2 * max(0.0, float(elapsed_s))
-    change_peak = float(np.max(np.abs(change)))
-    accel_scale = 1.0 if change_peak <= max_change else max_change / change_peak
-    command, final_scale = _scale_into(previous + accel_scale * change, limits.max_wheel_speed_rad_s)
-    return LimitedCommand(command, speed_scale * final_scale, accel_scale)
+    command, speed_scale, accel_scale = limit_wheel_values(
+        np.asarray(wheel_speeds, dtype=float).tolist(), np.asarray(previous, dtype=float).tolist(), limits, elapsed_s)
+    return LimitedCommand(np.array(command), speed_scale, accel_scale)
 
 
 def brake_toward_zero(previous: np.ndarray, limits: WheelLimits, elapsed_s: float) -> np.ndarray:

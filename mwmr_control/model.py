@@ -18,6 +18,7 @@ Two typos of the paper are corrected here (see DESIGN.md and README):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -81,6 +82,39 @@ class MecanumParams:
 # Smoothing speed of the Coulomb friction sign [rad/s]: avoids chattering of
 # the nominal wheel model around zero speed.
 STATIC_FRICTION_SMOOTHING_RAD_S = 0.05
+
+
+@dataclass(frozen=True)
+class PlanarStep:
+    """The velocity rows of one Euler step in complex form (see :meth:`NominalDynamics.planar_step`).
+
+    With ``z = x_dot + i y_dot`` [m/s] the planar world velocity and
+    ``omega`` [rad/s] the yaw rate, the velocity rows of ``G_k`` and ``H_k``
+    at a linearisation point ``(phi, phi_dot)`` are
+
+        z(k+1)     = (planar_decay + i T phi_dot) z(k) + exp(i phi) (planar_gain . u)
+        omega(k+1) = yaw_decay omega(k) + yaw_gain . u
+
+    Attributes
+    ----------
+    sample_time_s : float
+        ``T`` [s].
+    planar_decay : float
+        ``1 - T D_theta c_xy`` (dimensionless), ``c_xy`` the x (= y) entry of
+        ``J_r M^-1 J_v`` [1/(kg m^2)].
+    yaw_decay : float
+        ``1 - T D_theta c_omega`` (dimensionless).
+    planar_gain : tuple of 4 complex
+        ``T (J_r M^-1)[0, :] + i T (J_r M^-1)[1, :]`` [m/s per N m].
+    yaw_gain : tuple of 4 float
+        ``T (J_r M^-1)[2, :]`` [rad/s per N m].
+    """
+
+    sample_time_s: float
+    planar_decay: float
+    yaw_decay: float
+    planar_gain: tuple[complex, ...]
+    yaw_gain: tuple[float, ...]
 
 
 def wheel_to_body_jacobian(params: MecanumParams) -> np.ndarray:
@@ -197,6 +231,16 @@ def project_to_feasible_wheels(wheel_speeds: np.ndarray) -> np.ndarray:
     return w - (n @ w) / 4.0 * n
 
 
+def project_wheel_values(wheel_speeds: list[float]) -> list[float]:
+    """:func:`project_to_feasible_wheels` on a list of 4 floats (the tracker's per-step path).
+
+    With ``n = (1, 1, -1, -1)``: ``k = n . w / 4``, ``w - k n``.
+    """
+    w0, w1, w2, w3 = wheel_speeds
+    k = (w0 + w1 - w2 - w3) / 4.0
+    return [w0 - k, w1 - k, w2 + k, w3 + k]
+
+
 class NominalDynamics:
     """Nominal dynamics ``x_dot = A x + B u (+ c)`` of eqs. (12)-(15).
 
@@ -219,6 +263,8 @@ class NominalDynamics:
         self.damping = params.viscous_friction_n_m_s * np.diag(np.diag(self.jr @ self.inertia_inv @ self.jv))
         self.skew = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
         self._g22_base: dict[float, np.ndarray] = {}
+        self._planar_steps: dict[float, PlanarStep] = {}
+        self._inertia_inv_rows = self.inertia_inv.tolist()
 
     def continuous(self, phi: float, phi_dot: float) -> tuple[np.ndarray, np.ndarray]:
         """``A(phi, phi_dot)`` (6, 6) and ``B(phi)`` (6, 4) of eq. (15)."""
@@ -297,6 +343,51 @@ class NominalDynamics:
         h2[:, 2] = jm[2]
         return g22, h2
 
+    def planar_step(self, sample_time_s: float) -> PlanarStep:
+        """The velocity rows of ``G_k``, ``H_k`` as complex numbers (cached per ``T``).
+
+        Derivation. ``G22 = I - T (phi_dot S + D_theta C)`` with
+        ``S = [[0, 1, 0], [-1, 0, 0], [0, 0, 0]]`` and
+        ``C = J_r M^-1 J_v = diag(c_xy, c_xy, c_omega)`` (diagonal, x and y
+        entries equal: see :meth:`discrete`). Write the planar velocity as
+        ``z = x_dot + i y_dot``. ``S`` maps ``(x_dot, y_dot)`` to
+        ``(y_dot, -x_dot)``, that is ``z`` to ``-i z``, so
+
+            G22 z = (1 - T D_theta c_xy) z + i T phi_dot z = (planar_decay + i T phi_dot) z,
+
+        a rotation by ``atan2(T phi_dot, planar_decay)`` with a scaling, and on
+        the yaw rate ``G22`` is the scalar ``1 - T D_theta c_omega`` whatever
+        ``phi_dot``. ``H2 u = T D(phi) J_r M^-1 u``: ``D(phi)`` turns the planar
+        part by ``phi``, a multiplication by ``exp(i phi)``, so the planar rows
+        are ``exp(i phi) sum_p b_p u_p`` with ``b_p = T ((J_r M^-1)[0, p] +
+        i (J_r M^-1)[1, p])`` and the yaw row ``T (J_r M^-1)[2, :] . u``.
+        The coupling entries of ``C`` off its diagonal are rounding noise
+        (~1e-13) and are dropped, as :meth:`velocity_blocks` does.
+
+        Parameters
+        ----------
+        sample_time_s : float
+            ``T`` [s].
+        """
+        step = self._planar_steps.get(sample_time_s)
+        if step is None:
+            t = sample_time_s
+            jm = t * self.jr_minv
+            step = self._planar_steps[t] = PlanarStep(
+                sample_time_s=t,
+                planar_decay=float(1.0 - t * self.damping[0, 0]),
+                yaw_decay=float(1.0 - t * self.damping[2, 2]),
+                planar_gain=tuple(complex(a, b) for a, b in zip(jm[0].tolist(), jm[1].tolist())),
+                yaw_gain=tuple(jm[2].tolist()),
+            )
+        return step
+
+    def coulomb_torque(self, wheel_speeds: np.ndarray) -> np.ndarray:
+        """Smoothed Coulomb friction ``f tanh(w / w_s)`` (4,) [N m] (zeros when ``f = 0``)."""
+        f = self.params.static_friction_n_m
+        w = np.asarray(wheel_speeds, dtype=float)
+        return f * np.tanh(w / STATIC_FRICTION_SMOOTHING_RAD_S) if f > 0.0 else np.zeros_like(w)
+
     def friction_torque(self, wheel_speeds: np.ndarray) -> np.ndarray:
         """Nominal friction torque ``D_theta w + f tanh(w / w_s)`` (4,) [N m]."""
         p = self.params
@@ -321,7 +412,8 @@ class NominalDynamics:
 
         ``w(k) = P [w(k-1) + T M^-1 (u(k) - D_theta w(k-1) - f)]`` where ``P``
         projects onto the coupling-consistent wheel speeds (range of ``J_v``).
-        This is the nominal part of eq. (45) as DESIGN.md §4 reads it.
+        This is the nominal part of eq. (45) as DESIGN.md §4 reads it, computed
+        on Python floats (:meth:`integrate_wheel_values`).
 
         Parameters
         ----------
@@ -332,5 +424,30 @@ class NominalDynamics:
         sample_time_s : float
             ``T`` [s].
         """
-        accel = self.inertia_inv @ (torques - self.friction_torque(wheel_speeds))
-        return project_to_feasible_wheels(wheel_speeds + sample_time_s * accel)
+        values = self.integrate_wheel_values(np.asarray(wheel_speeds, dtype=float).tolist(),
+                                             np.asarray(torques, dtype=float).tolist(), sample_time_s)
+        return np.array(values)
+
+    def integrate_wheel_values(self, wheel_speeds: list[float], torques: list[float],
+                               sample_time_s: float) -> list[float]:
+        """:meth:`integrate_wheel_speeds` on lists of 4 floats [rad/s], [N m] (the tracker's per-step path).
+
+        The same operations in the same order: ``M^-1 (u - D_theta w - f)``,
+        then ``w + T (.)``, then the projection, which keeps the coupling
+        residual of the result at rounding level.
+        """
+        p = self.params
+        d, f = p.viscous_friction_n_m_s, p.static_friction_n_m
+        w0, w1, w2, w3 = wheel_speeds
+        u0, u1, u2, u3 = torques
+        r0, r1, r2, r3 = u0 - d * w0, u1 - d * w1, u2 - d * w2, u3 - d * w3
+        if f > 0.0:
+            tanh, ws = math.tanh, STATIC_FRICTION_SMOOTHING_RAD_S
+            r0, r1, r2, r3 = (u0 - (d * w0 + f * tanh(w0 / ws)), u1 - (d * w1 + f * tanh(w1 / ws)),
+                              u2 - (d * w2 + f * tanh(w2 / ws)), u3 - (d * w3 + f * tanh(w3 / ws)))
+        t = sample_time_s
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (e0, e1, e2, e3) = self._inertia_inv_rows
+        return project_wheel_values([w0 + t * (a0 * r0 + a1 * r1 + a2 * r2 + a3 * r3),
+                                     w1 + t * (b0 * r0 + b1 * r1 + b2 * r2 + b3 * r3),
+                                     w2 + t * (c0 * r0 + c1 * r1 + c2 * r2 + c3 * r3),
+                                     w3 + t * (e0 * r0 + e1 * r1 + e2 * r2 + e3 * r3)])

@@ -7,6 +7,7 @@ Each trajectory gives the reference state ``(x, y, phi, x_dot, y_dot, phi_dot)``
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 from abc import ABC, abstractmethod
@@ -26,6 +27,11 @@ from mwmr_control.validation import ConfigError, config_from_mapping, require_po
 #: ``stamp_ns / 1e9``) differ by ~1e-14 s: without a tolerance the two would
 #: pick different segments at a corner.
 BOUNDARY_TOLERANCE_S = 1e-9
+
+#: Horizons of at most this many states are computed row by row on Python floats (the
+#: MPC's per-step call: a numpy call on a few numbers costs more than the arithmetic);
+#: longer ones (a whole run's reference at once) in one vectorised pass.
+ROW_BY_ROW_MAX_STATES = 64
 
 
 class ReferenceTrajectory(ABC):
@@ -53,19 +59,27 @@ class TwistSegment:
     twist_body: tuple[float, float, float]
 
 
-def _integrate_constant_twist(pose: np.ndarray, twist: np.ndarray, tau: float) -> np.ndarray:
-    """Exact pose after holding a body twist for ``tau`` seconds.
+def _twist_pose(x0: float, y0: float, phi0: float, vx: float, vy: float, omega: float,
+                tau: float) -> tuple[float, float, float]:
+    """Exact pose ``(x, y, phi)`` after holding the body twist ``(vx, vy, omega)`` for ``tau`` seconds.
 
     With ``phi(s) = phi0 + omega s``, the world displacement is
-    ``int_0^tau D(phi(s)) ds @ v``, which has the closed form below
-    (the ``sin(x)/x`` factor keeps it exact and smooth as ``omega -> 0``).
+    ``int_0^tau D(phi(s)) ds @ v``; ``int_0^tau exp(i phi(s)) ds =
+    tau sinc(omega tau / 2) exp(i (phi0 + omega tau / 2))``, which gives the
+    closed form below (the ``sin(x)/x`` factor keeps it exact and smooth as
+    ``omega -> 0``).
     """
-    vx, vy, omega = (float(v) for v in twist)
     half = 0.5 * omega * tau
-    mid = float(pose[2]) + half
+    mid = phi0 + half
     factor = tau * (math.sin(half) / half if abs(half) > 1e-12 else 1.0 - half * half / 6.0)
     ic, is_ = factor * math.cos(mid), factor * math.sin(mid)
-    return np.array([pose[0] + vx * ic - vy * is_, pose[1] + vx * is_ + vy * ic, pose[2] + omega * tau])
+    return x0 + vx * ic - vy * is_, y0 + vx * is_ + vy * ic, phi0 + omega * tau
+
+
+def _integrate_constant_twist(pose: np.ndarray, twist: np.ndarray, tau: float) -> np.ndarray:
+    """Exact pose (3,) after holding a body twist for ``tau`` seconds (:func:`_twist_pose`)."""
+    vx, vy, omega = (float(v) for v in twist)
+    return np.array(_twist_pose(float(pose[0]), float(pose[1]), float(pose[2]), vx, vy, omega, tau))
 
 
 class PiecewiseTwistReference(ReferenceTrajectory):
@@ -102,6 +116,11 @@ class PiecewiseTwistReference(ReferenceTrajectory):
         last = self.segments[-1]
         self._end_pose = _integrate_constant_twist(self._start_poses[-1], np.array(last.twist_body),
                                                    last.end_s - self._starts[-1])
+        # The same tables as Python floats for the row-by-row horizon.
+        self._ends_list = self._ends.tolist()
+        self._segment_rows = [(start, *pose, *twist) for start, pose, twist in
+                              zip(self._starts, self._start_array.tolist(), self._twists.tolist())]
+        self._end_row = [*self._end_pose.tolist(), 0.0, 0.0, 0.0]
 
     @property
     def duration_s(self) -> float:
@@ -114,7 +133,29 @@ class PiecewiseTwistReference(ReferenceTrajectory):
         return len(self.segments)
 
     def horizon(self, time_s: float, steps: int, sample_time_s: float) -> np.ndarray:
-        """Vectorised :meth:`ReferenceTrajectory.horizon` (the MPC calls it every sample)."""
+        """:meth:`ReferenceTrajectory.horizon`, row by row for short horizons, else vectorised.
+
+        Both evaluate the same expressions in the same order per row (the
+        row-by-row path with ``math`` instead of numpy's sine and cosine).
+        """
+        if steps + 1 <= ROW_BY_ROW_MAX_STATES:
+            return np.array([self._row(time_s + sample_time_s * j) for j in range(steps + 1)])
+        return self._horizon_vectorised(time_s, steps, sample_time_s)
+
+    def _row(self, time_s: float) -> list[float]:
+        """Reference state (6 floats) at ``time_s`` (negative times clamp to 0, as ``np.maximum``)."""
+        t = 0.0 if time_s < 0.0 else time_s
+        # (end_{i-1}, end_i] -> i, with times within BOUNDARY_TOLERANCE_S of an end counted as at it.
+        i = bisect.bisect_left(self._ends_list, t - BOUNDARY_TOLERANCE_S)
+        if i >= len(self._ends_list):
+            return list(self._end_row)
+        start, x0, y0, phi0, vx, vy, omega = self._segment_rows[i]
+        x, y, phi = _twist_pose(x0, y0, phi0, vx, vy, omega, t - start)
+        c, s_ = math.cos(phi), math.sin(phi)
+        return [x, y, phi, c * vx - s_ * vy, s_ * vx + c * vy, omega]
+
+    def _horizon_vectorised(self, time_s: float, steps: int, sample_time_s: float) -> np.ndarray:
+        """All ``steps + 1`` rows in one numpy pass (long horizons: a whole run's reference)."""
         times = np.maximum(0.0, time_s + sample_time_s * np.arange(steps + 1))
         # (end_{i-1}, end_i] -> i, with times within BOUNDARY_TOLERANCE_S of an end counted as at it.
         index = np.searchsorted(self._ends, times - BOUNDARY_TOLERANCE_S, side="left")
@@ -191,6 +232,19 @@ class CsvPoseReference(ReferenceTrajectory):
     @property
     def duration_s(self) -> float:
         return float(self._t[-1])
+
+    def horizon(self, time_s: float, steps: int, sample_time_s: float) -> np.ndarray:
+        """:meth:`ReferenceTrajectory.horizon` in one vectorised pass (the same arithmetic as :meth:`state`)."""
+        times = float(time_s) + sample_time_s * np.arange(steps + 1)
+        last = len(self._t) - 1
+        i = np.clip(np.searchsorted(self._t, times, side="right") - 1, 0, last - 1)
+        out = np.empty((steps + 1, 6))
+        out[:, :3] = self._poses[i] + (times - self._t[i])[:, None] * self._slopes[i]
+        out[:, 3:] = self._slopes[i]
+        before, after = times <= self._t[0], times >= self._t[last]
+        out[before, :3], out[before, 3:] = self._poses[0], 0.0
+        out[after, :3], out[after, 3:] = self._poses[last], 0.0
+        return out
 
     def state(self, time_s: float) -> np.ndarray:
         t = float(time_s)

@@ -8,17 +8,22 @@ the velocity is the one the nominal model assigns to the controller's own
 nominal wheel speeds, ``D(phi) J_r w_nom``. That is the paper's split
 (Remark 1): the MPC works on the nominal, disturbance-free dynamics and the
 observer's estimate is fed forward outside it (eq. 45).
+
+The per-step arithmetic on 3- and 4-vectors (state, nominal wheel speeds,
+feed-forward, limits, projection) runs on Python floats, with the same
+operations in the same order as the array functions it stands for.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mwmr_control import reasons as R
-from mwmr_control.compensation import WheelLimits, brake_toward_zero, compensate, limit_wheel_command
-from mwmr_control.model import MecanumParams, body_to_world, project_to_feasible_wheels
+from mwmr_control.compensation import WheelLimits, brake_toward_zero, limit_wheel_values
+from mwmr_control.model import MecanumParams, project_to_feasible_wheels, project_wheel_values
 from mwmr_control.mpc import ModelPredictiveController, MpcConfig, MpcResult
 
 
@@ -83,8 +88,10 @@ class TrackingController:
         self.params = params
         self.limits = limits
         self.sample_time_s = mpc_config.sample_time_s
-        self._jv = self.mpc.dynamics.jv
-        self._jr = self.mpc.dynamics.jr
+        # Row lists for the per-step arithmetic on 3- and 4-vectors, done on Python floats
+        # (a numpy call on so few numbers costs more than the arithmetic).
+        self._jv_rows = self.mpc.dynamics.jv.tolist()
+        self._jr_rows = self.mpc.dynamics.jr.tolist()
         self.nominal_wheel_speeds = np.zeros(4)
         self.last_command = np.zeros(4)
 
@@ -100,9 +107,30 @@ class TrackingController:
         self.last_command = np.zeros(4)
 
     def state(self, pose: np.ndarray) -> np.ndarray:
-        """MPC state (6,): measured pose and the nominal world velocity."""
-        velocity = body_to_world(float(pose[2]), self._jr @ self.nominal_wheel_speeds)
-        return np.concatenate([np.asarray(pose, dtype=float), velocity])
+        """MPC state (6,): measured pose and the nominal world velocity ``D(phi) J_r w_nom``."""
+        return np.array(self._state_values(pose, np.asarray(self.nominal_wheel_speeds, dtype=float).tolist()))
+
+    def _state_values(self, pose: np.ndarray, nominal: list[float]) -> list[float]:
+        """:meth:`state` as 6 Python floats, ``nominal`` = ``w_nom`` (4 floats) [rad/s]."""
+        x, y, phi = np.asarray(pose, dtype=float).tolist()
+        w0, w1, w2, w3 = nominal
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = self._jr_rows
+        vx, vy = a0 * w0 + a1 * w1 + a2 * w2 + a3 * w3, b0 * w0 + b1 * w1 + b2 * w2 + b3 * w3
+        cos, sin = math.cos(phi), math.sin(phi)
+        return [x, y, phi, cos * vx - sin * vy, sin * vx + cos * vy, c0 * w0 + c1 * w1 + c2 * w2 + c3 * w3]
+
+    def _feed_forward(self, estimate_body: np.ndarray | None) -> list[float] | None:
+        """``-J_v f_hat`` (4 floats) [rad/s], or None without a (finite) estimate (eq. 45)."""
+        if estimate_body is None:
+            return None
+        f0, f1, f2 = np.asarray(estimate_body, dtype=float).tolist()
+        # A finite sum means finite entries (inf and NaN propagate); only an overflowing or
+        # non-finite sum needs the entries checked one by one.
+        if not math.isfinite(f0 + f1 + f2) and not (math.isfinite(f0) and math.isfinite(f1) and math.isfinite(f2)):
+            return None
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (d0, d1, d2) = self._jv_rows
+        return [-(a0 * f0 + a1 * f1 + a2 * f2), -(b0 * f0 + b1 * f1 + b2 * f2),
+                -(c0 * f0 + c1 * f1 + c2 * f2), -(d0 * f0 + d1 * f1 + d2 * f2)]
 
     def step(self, pose: np.ndarray, reference: np.ndarray, estimate_body: np.ndarray | None,
              elapsed_s: float | None = None) -> TrackerOutput:
@@ -122,31 +150,37 @@ class TrackingController:
         """
         t = self.sample_time_s
         elapsed = t if elapsed_s is None else float(elapsed_s)
-        result = self.mpc.step(self.state(pose), reference, self.nominal_wheel_speeds)
+        previous = np.asarray(self.nominal_wheel_speeds, dtype=float).tolist()
+        result = self.mpc.step_values(self._state_values(pose, previous), reference, self.nominal_wheel_speeds)
         if not result.solved:
             return self.brake(elapsed, R.SOLVER_FAILED, result)
-        nominal = self.mpc.dynamics.integrate_wheel_speeds(self.nominal_wheel_speeds, result.torque, t)
-        compensated = estimate_body is not None and bool(np.all(np.isfinite(estimate_body)))
-        feed_forward = compensate(np.zeros(4), estimate_body, self._jv) if compensated else np.zeros(4)
-        limited = limit_wheel_command(nominal + feed_forward, self.last_command, self.limits, elapsed)
-        command = project_to_feasible_wheels(limited.wheel_speeds)
-        if not np.all(np.isfinite(command)):
+        nominal = self.mpc.dynamics.integrate_wheel_values(previous, result.torque.tolist(), t)
+        feed_forward = self._feed_forward(estimate_body)
+        compensated = feed_forward is not None
+        if not compensated:
+            feed_forward = [0.0, 0.0, 0.0, 0.0]
+        wanted = [n + f for n, f in zip(nominal, feed_forward)]
+        last = np.asarray(self.last_command, dtype=float).tolist()
+        limited, speed_scale, accel_scale = limit_wheel_values(wanted, last, self.limits, elapsed)
+        command = project_wheel_values(limited)
+        if not all(map(math.isfinite, command)):
             return self.brake(elapsed, R.COMMAND_NON_FINITE, result)
-        if limited.limited:
+        if speed_scale < 1.0 or accel_scale < 1.0:
             # Anti-windup: the nominal speeds become those that, compensated,
             # give the command actually sent, so w_nom cannot run away.
-            nominal = command - feed_forward
-        self.nominal_wheel_speeds = project_to_feasible_wheels(nominal)
-        self.last_command = command
+            nominal = [c - f for c, f in zip(command, feed_forward)]
+        nominal = project_wheel_values(nominal)
+        self.nominal_wheel_speeds = np.array(nominal)
+        self.last_command = np.array(command)
         return TrackerOutput(
-            wheel_command=command,
+            wheel_command=self.last_command,
             reason=R.OK if compensated else R.UNCOMPENSATED,
             nominal_wheel_speeds=self.nominal_wheel_speeds.copy(),
-            compensation=feed_forward,
+            compensation=np.array(feed_forward),
             compensated=compensated,
             mpc=result,
-            speed_scale=limited.speed_scale,
-            acceleration_scale=limited.acceleration_scale,
+            speed_scale=speed_scale,
+            acceleration_scale=accel_scale,
         )
 
     def brake(self, elapsed_s: float, reason: str, mpc_result: MpcResult | None = None) -> TrackerOutput:
