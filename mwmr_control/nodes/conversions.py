@@ -27,19 +27,24 @@ from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported 
 
 
 
-def contract_qos(lockstep: bool, depth: int = 20) -> QoSProfile:
+#: History depth of the control loop's topics: real time keeps the newest few; lockstep must lose nothing
+#: even when a replayed log floods a node faster than it answers (a lost command stalls the loop).
+REALTIME_DEPTH, LOCKSTEP_DEPTH = 20, 500
+
+
+def contract_qos(lockstep: bool, depth: int | None = None) -> QoSProfile:
     """QoS of every topic of the control loop.
 
     Reliable: a lost odometry, estimate or command would stall lockstep and
     is never wanted on a real base either. In lockstep mode also
     transient-local, so that messages published before a late peer matched
-    are still delivered (no start-up race); in real-time mode volatile, which
-    matches any publisher (a transient-local subscription would not match a
-    volatile driver's publisher).
+    are still delivered (no start-up race), and a deep history; in real-time
+    mode volatile, which matches any publisher (a transient-local
+    subscription would not match a volatile driver's publisher).
     """
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
+        depth=depth if depth is not None else (LOCKSTEP_DEPTH if lockstep else REALTIME_DEPTH),
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if lockstep else DurabilityPolicy.VOLATILE,
     )

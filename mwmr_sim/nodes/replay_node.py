@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from mwmr_control.frames import NS_PER_S
-from mwmr_control.nodes.conversions import ns_to_stamp
+from mwmr_control.nodes.conversions import LOCKSTEP_DEPTH, ns_to_stamp
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
 from mwmr_control.validation import ConfigError
@@ -32,7 +32,7 @@ MIN_TIMER_S = 1e-4  # shortest re-arm of the playback timer [s]
 
 def qos_from_metadata(text: str) -> QoSProfile:
     """The first offered profile of a channel's ``offered_qos_profiles`` (reliable, volatile by default)."""
-    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
     try:
         offered = yaml.safe_load(text) or []
