@@ -440,7 +440,9 @@ class MpcNode(ExplainedParameters, LifecycleNode):
 
     def _publish_zero(self, reason: str) -> None:
         """Zero on every command output now (stamped now), whatever the state."""
-        stamp_ns = self._command_stamp(self.get_clock().now().nanoseconds)
+        now = self.get_clock().now().nanoseconds
+        # After the last answered stamp even in lockstep: a goodbye is not the answer to any odometry.
+        stamp_ns = now if self._last_sent is None else max(now, self._last_sent[1] + 1)
         self._publish_command(np.zeros(4), stamp_ns)
         self._last_sent = (time.monotonic(), stamp_ns)
         self.diagnostics.count(reason)
