@@ -10,7 +10,10 @@ Prints figures; asserts nothing (speed is machine-dependent). Run with
 * the same QP written the way many Python users would, with cvxpy (a new
   ``Problem`` per step), solved on the same inputs: time and the largest
   difference of the first increment to ours;
-* the whole case-2 Monte Carlo (30 runs x 6 controllers x 1600 steps) wall time.
+* the whole case-2 Monte Carlo (30 runs x 6 controllers x 1600 steps) wall time, and the same on the
+  ``realistic`` scenario (noise, 50 Hz delayed odometry, mismatch, drive limits, slip): timed nominal,
+  realistic, nominal, so the ratio against the mean nominal wall is measured under the same load
+  (target: realistic <= 1.5x nominal).
 """
 
 from __future__ import annotations
@@ -109,24 +112,65 @@ def cvxpy_comparison(captured: list[tuple]) -> dict[str, float] | None:
             "max_abs_difference": max(diffs), "problems": len(captured), "solver": solver}
 
 
-def monte_carlo_wall() -> float:
+def monte_carlo_wall(scenario: str = "s_shape") -> float:
     from mwmr_sim.tools.experiment import build_parser, run_experiment
 
     import tempfile
 
     with tempfile.TemporaryDirectory() as out:
-        args = build_parser().parse_args(["s_shape", "--controllers", "all", "--runs", "30", "--out", out,
+        args = build_parser().parse_args([scenario, "--controllers", "all", "--runs", "30", "--out", out,
                                           "--no-plots", "--quiet"])
         result = run_experiment(args)
     return float(result["wall_time_s"])
+
+
+def realistic_against_nominal() -> tuple[list[float], float]:
+    """Nominal, realistic, nominal Monte Carlo walls [s]: the nominal pair brackets the realistic run."""
+    first = monte_carlo_wall("s_shape")
+    realistic = monte_carlo_wall("realistic")
+    second = monte_carlo_wall("s_shape")
+    return [first, second], realistic
+
+
+def _timed_run(task: tuple[str, str, int]) -> tuple[str, float, float]:
+    from mwmr_sim.batch import run_closed_loop
+
+    scenario_name, controller, run_index = task
+    scenario = load_scenario(scenario_name, run_index)
+    cpu, wall = time.process_time(), time.perf_counter()
+    run_closed_loop(scenario, controller)
+    return scenario_name, time.process_time() - cpu, time.perf_counter() - wall
+
+
+def interleaved_monte_carlo(jobs: int) -> dict[str, tuple[float, float]]:
+    """Both Monte Carlos in one pool, their runs interleaved, so machine load hits both alike.
+
+    Returns ``{scenario: (summed run CPU time [s], summed run wall time [s])}``.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from mwmr_sim.batch import CONTROLLERS
+
+    tasks = [(name, c, n) for n in range(1, 31) for c in CONTROLLERS for name in ("s_shape", "realistic")]
+    totals = {"s_shape": [0.0, 0.0], "realistic": [0.0, 0.0]}
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for name, cpu, wall in pool.map(_timed_run, tasks, chunksize=2):
+            totals[name][0] += cpu
+            totals[name][1] += wall
+    return {k: (v[0], v[1]) for k, v in totals.items()}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=3, help="160 s runs timed (1600 steps each)")
     parser.add_argument("--skip-monte-carlo", action="store_true")
+    parser.add_argument("--monte-carlo-only", action="store_true",
+                        help="only the Monte Carlo walls (nominal, realistic, nominal)")
     args = parser.parse_args()
     print(f"machine: {os.cpu_count()} cores, Python {sys.version.split()[0]}")
+    if args.monte_carlo_only:
+        print_realistic_ratio()
+        return 0
     steps, osqp, captured = time_control_steps(args.repeats)
     print(f"control step (observer + MPC + compensation), {len(steps)} steps:")
     print(f"  median {statistics.median(steps) * 1e3:.3f} ms, p99 {percentile(steps, 99) * 1e3:.3f} ms "
@@ -140,10 +184,22 @@ def main() -> int:
               f"{comparison['cvxpy_median_ms']:.3f} ms: {comparison['ratio']:.1f}x faster (target >= 10x)")
         print(f"  largest |du_0 ours - du_0 cvxpy| = {comparison['max_abs_difference']:.2e} N m (target <= 1e-5)")
     if not args.skip_monte_carlo:
-        wall = monte_carlo_wall()
-        print(f"case-2 Monte Carlo, 180 runs x 1600 steps on {os.cpu_count()} processes: {wall:.1f} s wall "
-              f"(target <= 60 s)")
+        print_realistic_ratio()
     return 0
+
+
+def print_realistic_ratio() -> None:
+    nominal, realistic = realistic_against_nominal()
+    mean = statistics.mean(nominal)
+    print(f"case-2 Monte Carlo, 180 runs x 1600 steps on {os.cpu_count()} processes: {nominal[0]:.1f} s and "
+          f"{nominal[1]:.1f} s wall (target <= 60 s)")
+    print(f"realistic case-2 Monte Carlo, same size, between them: {realistic:.1f} s wall, {realistic / mean:.2f}x "
+          f"the mean nominal (target <= 1.5x)")
+    totals = interleaved_monte_carlo(os.cpu_count() or 1)
+    (n_cpu, n_wall), (r_cpu, r_wall) = totals["s_shape"], totals["realistic"]
+    print(f"both interleaved in one pool (load-fair): nominal {n_cpu:.1f} s CPU / {n_wall:.1f} s run wall, realistic "
+          f"{r_cpu:.1f} s CPU / {r_wall:.1f} s run wall: {r_cpu / n_cpu:.2f}x CPU, {r_wall / n_wall:.2f}x wall "
+          f"(target <= 1.5x)")
 
 
 if __name__ == "__main__":

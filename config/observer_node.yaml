@@ -12,13 +12,55 @@
     # lockstep simulation: process odometry t_k once the wheel command of t_(k-1) has arrived (mwmr sim sets
     #   it); read-only
     lockstep: false
+    # where the applied wheel speeds v come from: commands (the MPC's wheel_commands) or joint_states (a base
+    #   driver's measured wheels, topic joint_states); one of commands, joint_states; read-only
+    wheel_input: commands
     # wheel joint names in the core's order front-left, front-right, rear-left, rear-right, picked by name from
-    #   the wheel_commands JointState; a list of 4 names; read-only
+    #   the JointState; a list of 4 names; read-only
     wheel_joint_names: [front_left_wheel_joint, front_right_wheel_joint, rear_left_wheel_joint, rear_right_wheel_joint]
-    # subscribe to odom best-effort (for drivers publishing so); read-only
-    odom_best_effort: false
-    # real-time mode: wheel speeds older than this are reported stale [s]; [0.01, 60]
+    # frame of the poses (odometry header, reference); inputs in another frame are refused; read-only
+    odom_frame: odom
+    # body frame (odometry child frame, estimates, twist output); inputs in another frame are refused; read-only
+    base_frame: base_link
+    # hardware_id of the /diagnostics statuses (name your base); read-only
+    hardware_id: mwmr
+    # period of the /diagnostics summary [s]; [0.1, 60]; read-only
+    diagnostics_period_s: 1.0
+    # no accepted odometry for this long brakes the wheels to zero; older stamps are refused [s]; [0.01, 60]
+    odom_timeout_s: 0.5
+    # no accepted reference for this long brakes the wheels to zero; older stamps are refused [s]; [0.01, 60]
+    reference_timeout_s: 1.0
+    # an estimate older than this is not fed forward [s]; [0.01, 60]
+    estimate_timeout_s: 0.5
+    # observer: wheel speeds older than this stop the estimate [s]; [0.01, 60]
     wheel_timeout_s: 0.5
+    # stamps ahead of now by more than this are refused (clock offset between machines) [s]; [0, 10]
+    stamp_future_tolerance_s: 0.2
+    # largest plausible |x| or |y| of a pose in the odom frame [m]; [1, 1e7]
+    max_position_m: 10000.0
+    # a pose may move at most this times the base's top speed (r w_max) in the elapsed time, plus the margins
+    #   [1]; [1, 100]
+    jump_speed_factor: 2.0
+    # position margin of the pose-jump check [m]; [0, 100]
+    pose_jump_margin_m: 0.3
+    # heading margin of the pose-jump check [rad]; [0, 3.14159]
+    yaw_jump_margin_rad: 0.3
+    # after a jump, this many consecutive mutually consistent odometry samples are accepted as a new pose track
+    #   (localisation correction) [samples]; an integer in [1, 1000]
+    relocalise_after_samples: 3
+    # largest | |q| - 1 | of an accepted orientation [1]; [1e-6, 0.5]
+    quaternion_norm_tolerance: 0.01
+    # a reference faster than this times the base's top speed (or yaw rate) is refused [1]; [1, 100]
+    reference_speed_factor: 1.5
+    # largest time_from_start spacing between reference points [s]; [0.001, 60]
+    max_reference_spacing_s: 1.0
+    # an estimate whose compensation J_v f_hat exceeds this times max_wheel_speed_rad_s is refused [1]; [0.1,
+    #   100]
+    estimate_limit_factor: 1.5
+    # measured wheel speeds beyond this times max_wheel_speed_rad_s are refused [1]; [1, 100]
+    wheel_speed_factor: 1.5
+    # an odometry gap longer than this restarts the observer [s]; [0.001, 60]
+    max_gap_s: 1.0
     robot:
       # wheel radius r (paper: 0.05) [m]; (0, 1]; read-only
       wheel_radius_m: 0.05
@@ -37,7 +79,38 @@
       # wheel Coulomb friction f, smoothed as f tanh(w / 0.05) (ours: 0, eq. 12 with f = 0) [N m]; [0, 1000];
       #   read-only
       static_friction_n_m: 0.0
+    limits:
+      # largest commanded |wheel speed|, all wheels scaled together (ours: 1 m/s at r = 0.05 m, five times the
+      #   paper's reference speeds) [rad/s]; (0, 10000]
+      max_wheel_speed_rad_s: 20.0
+      # largest |wheel speed change| per second of elapsed time, the change scaled as a vector (ours: 1 m/s^2 at
+      #   the rim); stops ramp down at this rate [rad/s^2]; (0, 1e6]
+      max_wheel_acceleration_rad_s2: 20.0
+      # how the wheels stop when the controller cannot vouch for its command: ramp (down at the acceleration
+      #   limit) or immediate (zero at once); one of ramp, immediate
+      stop_mode: ramp
     avpsmo:
+      # re-anchor z_hat on the measured pose when the innovation |z - z_hat| on x or y exceeds this (a pose
+      #   jump, a far-off start); 0 = never [m]; [0, 1000]
+      reset_jump_m: 0.5
+      # the same threshold on the heading innovation; 0 = never [rad]; [0, 10]
+      reset_jump_rad: 0.5
+      # |f_hat| per body axis is capped at the twist this wheel speed makes (r w, r w, r w / (L + l)): a larger
+      #   disturbance cannot be compensated; set it to the base's wheel speed limit; 0 = no cap [rad/s]; [0,
+      #   10000]
+      estimate_limit_wheel_speed_rad_s: 20.0
+      # optional tighter per-axis caps on |f_hat| (x, y, w) in base_link; unset: the wheel cap only [m/s, m/s,
+      #   rad/s]; a list of 3 numbers in [0, 1000]
+      # estimate_limit: (unset by default; rcl cannot read an empty or null value)
+      # largest correction gain L(s)/s times the sample time T (the discrete observer diverges at 2); beyond it
+      #   L is scaled down and adaptation stops; 0 = no limit [1]; [0, 100]
+      max_loop_gain: 1.9
+      # pose pre-filter: complementary filter that predicts with the wheel input and corrects with gain T / (tau
+      #   + T), so what the wheels do not explain (disturbance, noise) is low-passed; 0 = off (paper) [s]; [0,
+      #   100]
+      pose_filter_time_constant_s: 0.0
+      # first-order low-pass of the published estimate, gain T / (tau + T); 0 = off (paper) [s]; [0, 100]
+      estimate_filter_time_constant_s: 0.0
       # adaptation rates of K1 per axis x, y, phi (eq. 37; paper eps1..3 = 0.2) [1/(m^2 s^2)]; a list of 3
       #   numbers in [0, 1000]
       xi: [0.2, 0.2, 0.2]
@@ -70,6 +143,27 @@
       # K4(0) per axis (not given; ours: DPSMO's K4 = 1) [m^(1 - lambda2)/s]; a list of 3 numbers in (0, 1000]
       k4_initial: [1.0, 1.0, 1.0]
     dpsmo:
+      # re-anchor z_hat on the measured pose when the innovation |z - z_hat| on x or y exceeds this (a pose
+      #   jump, a far-off start); 0 = never [m]; [0, 1000]
+      reset_jump_m: 0.5
+      # the same threshold on the heading innovation; 0 = never [rad]; [0, 10]
+      reset_jump_rad: 0.5
+      # |f_hat| per body axis is capped at the twist this wheel speed makes (r w, r w, r w / (L + l)): a larger
+      #   disturbance cannot be compensated; set it to the base's wheel speed limit; 0 = no cap [rad/s]; [0,
+      #   10000]
+      estimate_limit_wheel_speed_rad_s: 20.0
+      # optional tighter per-axis caps on |f_hat| (x, y, w) in base_link; unset: the wheel cap only [m/s, m/s,
+      #   rad/s]; a list of 3 numbers in [0, 1000]
+      # estimate_limit: (unset by default; rcl cannot read an empty or null value)
+      # largest correction gain L(s)/s times the sample time T (the discrete observer diverges at 2); beyond it
+      #   L is scaled down and adaptation stops; 0 = no limit [1]; [0, 100]
+      max_loop_gain: 1.9
+      # pose pre-filter: complementary filter that predicts with the wheel input and corrects with gain T / (tau
+      #   + T), so what the wheels do not explain (disturbance, noise) is low-passed; 0 = off (paper) [s]; [0,
+      #   100]
+      pose_filter_time_constant_s: 0.0
+      # first-order low-pass of the published estimate, gain T / (tau + T); 0 = off (paper) [s]; [0, 100]
+      estimate_filter_time_constant_s: 0.0
       # K1 per axis (paper: 3) [1/s]; a list of 3 numbers in [0, 1000]
       k1: [3.0, 3.0, 3.0]
       # K2 per axis (paper: 1) [m/s]; a list of 3 numbers in [0, 1000]
@@ -85,6 +179,27 @@
       # boundary-layer thickness chi of sat(s / chi) (as AVPSMO) [m]; (0, 1000]
       boundary_layer: 1.0
     smdo:
+      # re-anchor z_hat on the measured pose when the innovation |z - z_hat| on x or y exceeds this (a pose
+      #   jump, a far-off start); 0 = never [m]; [0, 1000]
+      reset_jump_m: 0.5
+      # the same threshold on the heading innovation; 0 = never [rad]; [0, 10]
+      reset_jump_rad: 0.5
+      # |f_hat| per body axis is capped at the twist this wheel speed makes (r w, r w, r w / (L + l)): a larger
+      #   disturbance cannot be compensated; set it to the base's wheel speed limit; 0 = no cap [rad/s]; [0,
+      #   10000]
+      estimate_limit_wheel_speed_rad_s: 20.0
+      # optional tighter per-axis caps on |f_hat| (x, y, w) in base_link; unset: the wheel cap only [m/s, m/s,
+      #   rad/s]; a list of 3 numbers in [0, 1000]
+      # estimate_limit: (unset by default; rcl cannot read an empty or null value)
+      # largest correction gain L(s)/s times the sample time T (the discrete observer diverges at 2); beyond it
+      #   L is scaled down and adaptation stops; 0 = no limit [1]; [0, 100]
+      max_loop_gain: 1.9
+      # pose pre-filter: complementary filter that predicts with the wheel input and corrects with gain T / (tau
+      #   + T), so what the wheels do not explain (disturbance, noise) is low-passed; 0 = off (paper) [s]; [0,
+      #   100]
+      pose_filter_time_constant_s: 0.0
+      # first-order low-pass of the published estimate, gain T / (tau + T); 0 = off (paper) [s]; [0, 100]
+      estimate_filter_time_constant_s: 0.0
       # K1 per axis (paper: 3) [1/s]; a list of 3 numbers in [0, 1000]
       k1: [3.0, 3.0, 3.0]
       # K2 per axis (paper: 1) [m/s]; a list of 3 numbers in [0, 1000]
@@ -92,6 +207,27 @@
       # boundary-layer thickness chi of sat(s / chi) (as AVPSMO) [m]; (0, 1000]
       boundary_layer: 1.0
     atsmdo:
+      # re-anchor z_hat on the measured pose when the innovation |z - z_hat| on x or y exceeds this (a pose
+      #   jump, a far-off start); 0 = never [m]; [0, 1000]
+      reset_jump_m: 0.5
+      # the same threshold on the heading innovation; 0 = never [rad]; [0, 10]
+      reset_jump_rad: 0.5
+      # |f_hat| per body axis is capped at the twist this wheel speed makes (r w, r w, r w / (L + l)): a larger
+      #   disturbance cannot be compensated; set it to the base's wheel speed limit; 0 = no cap [rad/s]; [0,
+      #   10000]
+      estimate_limit_wheel_speed_rad_s: 20.0
+      # optional tighter per-axis caps on |f_hat| (x, y, w) in base_link; unset: the wheel cap only [m/s, m/s,
+      #   rad/s]; a list of 3 numbers in [0, 1000]
+      # estimate_limit: (unset by default; rcl cannot read an empty or null value)
+      # largest correction gain L(s)/s times the sample time T (the discrete observer diverges at 2); beyond it
+      #   L is scaled down and adaptation stops; 0 = no limit [1]; [0, 100]
+      max_loop_gain: 1.9
+      # pose pre-filter: complementary filter that predicts with the wheel input and corrects with gain T / (tau
+      #   + T), so what the wheels do not explain (disturbance, noise) is low-passed; 0 = off (paper) [s]; [0,
+      #   100]
+      pose_filter_time_constant_s: 0.0
+      # first-order low-pass of the published estimate, gain T / (tau + T); 0 = off (paper) [s]; [0, 100]
+      estimate_filter_time_constant_s: 0.0
       # K1 per axis, weight of e_dot in the surface (paper: 1) [s]; a list of 3 numbers in [0, 1000]
       k1: [1.0, 1.0, 1.0]
       # K2 per axis, weight of |e_dot|^(m/n) in the surface (paper: 0.1) [m^(1 - m/n) s^(m/n)]; a list of 3
@@ -110,6 +246,27 @@
       # boundary-layer thickness chi of sat(sigma / chi) (ours, as AVPSMO) [m]; (0, 1000]
       boundary_layer: 1.0
     neso:
+      # re-anchor z_hat on the measured pose when the innovation |z - z_hat| on x or y exceeds this (a pose
+      #   jump, a far-off start); 0 = never [m]; [0, 1000]
+      reset_jump_m: 0.5
+      # the same threshold on the heading innovation; 0 = never [rad]; [0, 10]
+      reset_jump_rad: 0.5
+      # |f_hat| per body axis is capped at the twist this wheel speed makes (r w, r w, r w / (L + l)): a larger
+      #   disturbance cannot be compensated; set it to the base's wheel speed limit; 0 = no cap [rad/s]; [0,
+      #   10000]
+      estimate_limit_wheel_speed_rad_s: 20.0
+      # optional tighter per-axis caps on |f_hat| (x, y, w) in base_link; unset: the wheel cap only [m/s, m/s,
+      #   rad/s]; a list of 3 numbers in [0, 1000]
+      # estimate_limit: (unset by default; rcl cannot read an empty or null value)
+      # largest correction gain L(s)/s times the sample time T (the discrete observer diverges at 2); beyond it
+      #   L is scaled down and adaptation stops; 0 = no limit [1]; [0, 100]
+      max_loop_gain: 1.9
+      # pose pre-filter: complementary filter that predicts with the wheel input and corrects with gain T / (tau
+      #   + T), so what the wheels do not explain (disturbance, noise) is low-passed; 0 = off (paper) [s]; [0,
+      #   100]
+      pose_filter_time_constant_s: 0.0
+      # first-order low-pass of the published estimate, gain T / (tau + T); 0 = off (paper) [s]; [0, 100]
+      estimate_filter_time_constant_s: 0.0
       # NESO epsilon, 0 < epsilon < 1; the gain is 1/epsilon (paper: 0.1) [s]; (0, 1)
       epsilon: 0.1
       # odd function g(e): linear (paper) or fal; one of linear, fal; read-only

@@ -2,8 +2,10 @@
 # from the config dataclasses (the one schema); regenerate rather than edit. Copy it, change what
 # you need, and pass it with `--ros-args --params-file FILE` (keyed /** so it applies under any
 # namespace and node name). Units are SI, angles in radians, frames REP-103.
-# Simulated Mecanum base. Lockstep by default (deterministic); set lockstep: false for a wall-clock plant. The
-# plant block defaults to the scenario's values; a parameter file overrides them.
+# Simulated Mecanum base: publishes odom and joint_states as a base does (rate, delay, noise per the plant
+# block) and sim/disturbance, sim/ground_truth (truth, for reports). Lockstep by default (deterministic); set
+# lockstep: false for a wall-clock plant. The plant block defaults to the scenario's values; a parameter file
+# overrides them.
 /**:
   ros__parameters:
     # scenario name or YAML path: robot, start pose, disturbance, plant options; read-only
@@ -25,8 +27,9 @@
     #   read-only
     wheel_joint_names: [front_left_wheel_joint, front_right_wheel_joint, rear_left_wheel_joint, rear_right_wheel_joint]
     plant:
-      # RK4 sub-steps per sample (2 changes the case-1 trajectory by 1e-11 m against 20) [steps]; an integer in
-      #   [1, 1000]; read-only
+      # RK4 sub-steps per control period, also broken at drive ramps' ends and slip edges (2: 1e-11 m against 20
+      #   on case 1; 3e-6 m over 40 s of the realistic loop with its 50 ms drive lag, 4: 2e-7 m) [steps]; an
+      #   integer in [1, 1000]; read-only
       rk4_substeps: 2
       # true / nominal wheel radius (kinematic mismatch) [1]; [0.5, 2]; read-only
       wheel_radius_scale: 1.0
@@ -34,11 +37,50 @@
       half_length_scale: 1.0
       # true / nominal half track l [1]; [0.5, 2]; read-only
       half_width_scale: 1.0
-      # std. dev. of white noise on the published x and y [m]; [0, 1]; read-only
+      # what odom carries: measured_pose (external localisation: the true pose plus noise) or wheel_odometry
+      #   (dead reckoning from the encoders with the nominal geometry, as a base driver computes it: blind to
+      #   slip and disturbance); one of measured_pose, wheel_odometry; read-only
+      odometry_source: measured_pose
+      # std. dev. of white noise on the published x and y (measured_pose only) [m]; [0, 1]; read-only
       odom_position_noise_std_m: 0.0
-      # std. dev. of white noise on the published yaw [rad]; [0, 1]; read-only
+      # std. dev. of white noise on the published yaw (measured_pose only) [rad]; [0, 1]; read-only
       odom_yaw_noise_std_rad: 0.0
+      # std. dev. of white noise on the published linear twist (x and y) [m/s]; [0, 10]; read-only
+      odom_linear_velocity_noise_std_m_s: 0.0
+      # std. dev. of white noise on the published yaw rate [rad/s]; [0, 10]; read-only
+      odom_angular_velocity_noise_std_rad_s: 0.0
+      # odometry and joint_states sample rate; 0 = one sample per control period (1/T); else a whole multiple of
+      #   1/T [Hz]; [0, 1000]; read-only
+      odom_rate_hz: 0.0
+      # transport delay from measurement to delivery, fixed part (odom and joint_states) [s]; [0, 1]; read-only
+      odom_delay_s: 0.0
+      # extra delay per sample, uniform in [0, jitter], seeded; samples arrive in order (reliable transport)
+      #   [s]; [0, 1]; read-only
+      odom_delay_jitter_s: 0.0
+      # wheel encoder resolution (positions are whole ticks, rounded down); 0 = ideal encoders [ticks/rev]; an
+      #   integer in [0, 10000000]; read-only
+      encoder_ticks_per_rev: 0
       # first-order lag of the wheel speeds behind the command; 0 = none [s]; [0, 10]; read-only
       wheel_lag_time_constant_s: 0.0
-      # seed of the plant's random generator (noise) [1]; an integer in [0, 4294967295]; read-only
+      # largest |wheel acceleration| the drives produce (a heavier robot: lower); 0 = unlimited [rad/s^2]; [0,
+      #   100000]; read-only
+      drive_acceleration_limit_rad_s2: 0.0
+      # commands with a smaller |speed| leave the wheel stopped; 0 = none [rad/s]; [0, 100]; read-only
+      drive_deadband_rad_s: 0.0
+      # speed saturation of the drives; 0 = none [rad/s]; [0, 10000]; read-only
+      drive_max_speed_rad_s: 0.0
+      # mean rate of wheel-slip pulses (Poisson, seeded); 0 = none [1/s]; [0, 100]; read-only
+      slip_rate_hz: 0.0
+      # length of each slip pulse [s]; (0, 10]; read-only
+      slip_duration_s: 0.2
+      # slip pulse amplitude per axis in base_link; each pulse pushes +- this (random sign per axis) [m/s, m/s,
+      #   rad/s]; a list of 3 numbers in [0, 10]; read-only
+      slip_magnitude: [0.05, 0.05, 0.1]
+      # displacement of the true pose at pose_jump_time_s (a kidnapped robot, a bump); zeros = none [m, m, rad];
+      #   a list of 3 numbers in [-100, 100]; read-only
+      pose_jump: [0.0, 0.0, 0.0]
+      # when pose_jump happens [s]; [0, 1e6]; read-only
+      pose_jump_time_s: 0.0
+      # seed of the plant's random streams (noise, jitter, slip); run n_e uses seed + n_e - 1 [1]; an integer in
+      #   [0, 4294967295]; read-only
       seed: 0

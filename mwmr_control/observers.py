@@ -14,10 +14,31 @@ computed at ``k-1`` (forward Euler, the kinematic term at the mid heading
 and computes the new correction ``L(s_k)``; then ``f_hat_k = D(phi_k)^T L(s_k)``
 (eq. 41). All observers share this propagation so they differ only in their
 correction laws.
+
+Beyond the paper, every law shares :class:`ObserverCommonConfig`:
+
+* fail-safe bounds, on by default with thresholds the paper's cases never
+  reach: a pose innovation larger than ``reset_jump_m`` / ``reset_jump_rad``
+  (a localisation jump, a kidnapped robot, a far-off ``z_hat(0)``)
+  re-anchors ``z_hat`` on the measurement; the estimate is capped per axis
+  at the twist the wheels can make (``estimate_limit_wheel_speed_rad_s``:
+  a larger disturbance could not be compensated anyway); the correction's
+  gain ``L(s)/s`` is kept below ``max_loop_gain / T`` (the discrete loop
+  ``s_{k+1} = (1 - g T) s_k`` diverges at ``g T >= 2``) and adaptation
+  stops while it is limited; a non-finite state restarts the observer.
+  Each such event is counted (:attr:`DisturbanceObserver.resets`,
+  :attr:`~DisturbanceObserver.estimate_rejections`,
+  :attr:`~DisturbanceObserver.gain_limitations`) and named by
+  :attr:`~DisturbanceObserver.last_event`; nothing falls back silently.
+* noise options, off by default (the paper's behaviour): a pose pre-filter
+  (a complementary filter predicting with the wheel input: the wheel-driven
+  motion passes unfiltered, the rest is low-passed), a first-order low-pass
+  of the published estimate, tighter per-axis estimate limits.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -30,6 +51,15 @@ from mwmr_control.schema import param, validate_fields
 from mwmr_control.validation import ConfigError, config_from_mapping, require_choice, require_int_range
 
 _ABS_CAP = 1e3  # cap |s| inside powers so |s|^p cannot overflow [m or rad]
+
+# Reason codes of observer events (``DisturbanceObserver.last_event``).
+EVENT_RESET_JUMP = "observer_reset_jump"  # innovation beyond reset_jump_*: z_hat re-anchored on the measurement
+EVENT_RESET_DIVERGENCE = "observer_reset_divergence"  # non-finite state: restarted from the measurement
+EVENT_ESTIMATE_CAPPED = "estimate_capped"  # |f_hat_i| beyond its limit: clipped to it
+EVENT_INPUT_REJECTED = "observer_input_rejected"  # non-finite pose or wheel speeds, or dt <= 0: sample skipped
+EVENT_GAIN_LIMITED = "observer_gain_limited"  # L(s)/s beyond max_loop_gain / T: scaled down, adaptation frozen
+OBSERVER_EVENTS = (EVENT_RESET_JUMP, EVENT_RESET_DIVERGENCE, EVENT_ESTIMATE_CAPPED, EVENT_INPUT_REJECTED,
+                   EVENT_GAIN_LIMITED)
 
 
 def saturation(s: np.ndarray, boundary_layer: float) -> np.ndarray:
@@ -47,7 +77,42 @@ def signed_power(x: np.ndarray, exponent: float | np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class AvpsmoConfig:
+class ObserverCommonConfig:
+    """Options every law shares: fail-safe bounds (on) and noise handling (off, the paper's default).
+
+    The law-specific configs below inherit these fields, so each law's block
+    of ``observer_node`` carries them too (``avpsmo.reset_jump_m``...).
+    """
+
+    reset_jump_m: float = param(0.5, "re-anchor z_hat on the measured pose when the innovation |z - z_hat| on x or "
+                                "y exceeds this (a pose jump, a far-off start); 0 = never", "m", lower=0.0,
+                                upper=1e3)
+    reset_jump_rad: float = param(0.5, "the same threshold on the heading innovation; 0 = never", "rad", lower=0.0,
+                                  upper=10.0)
+    estimate_limit_wheel_speed_rad_s: float = param(
+        20.0, "|f_hat| per body axis is capped at the twist this wheel speed makes (r w, r w, r w / (L + l)): a "
+        "larger disturbance cannot be compensated; set it to the base's wheel speed limit; 0 = no cap", "rad/s",
+        lower=0.0, upper=1e4)
+    estimate_limit: tuple[float, ...] | None = param(
+        None, "optional tighter per-axis caps on |f_hat| (x, y, w) in base_link; unset: the wheel cap only",
+        "m/s, m/s, rad/s", lower=0.0, upper=1e3, length=3, kind="float_list")
+    max_loop_gain: float = param(1.9, "largest correction gain L(s)/s times the sample time T (the discrete observer "
+                                 "diverges at 2); beyond it L is scaled down and adaptation stops; 0 = no limit",
+                                 lower=0.0, upper=100.0)
+    pose_filter_time_constant_s: float = param(
+        0.0, "pose pre-filter: complementary filter that predicts with the wheel input and corrects with gain "
+        "T / (tau + T), so what the wheels do not explain (disturbance, noise) is low-passed; 0 = off (paper)", "s",
+        lower=0.0, upper=100.0)
+    estimate_filter_time_constant_s: float = param(
+        0.0, "first-order low-pass of the published estimate, gain T / (tau + T); 0 = off (paper)", "s",
+        lower=0.0, upper=100.0)
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+@dataclass(frozen=True)
+class AvpsmoConfig(ObserverCommonConfig):
     """AVPSMO (eqs. 35-41); defaults are the paper's case-2 values (§6.2).
 
     The paper's list ``eps1 = eps2 = eps3 = 0.2`` are the adaptation rates
@@ -88,7 +153,7 @@ class AvpsmoConfig:
 
 
 @dataclass(frozen=True)
-class DpsmoConfig:
+class DpsmoConfig(ObserverCommonConfig):
     """DPSMO of ref. [39] (§6.2: K1 = 3, K2 = 1, K3 = 3, K4 = 1, eps1 = 1.5, eps2 = 0.5).
 
     The paper's text asks ``0 < eps1 < 1 < eps2`` but lists the reverse; we
@@ -111,7 +176,7 @@ class DpsmoConfig:
 
 
 @dataclass(frozen=True)
-class SmdoConfig:
+class SmdoConfig(ObserverCommonConfig):
     """SMDO of ref. [42] (§6.2: K1 = 3, K2 = 1; chi as eq. 36)."""
 
     k1: tuple[float, ...] = param((3.0, 3.0, 3.0), "K1 per axis (paper: 3)", "1/s", lower=0.0, upper=1e3, length=3)
@@ -124,7 +189,7 @@ class SmdoConfig:
 
 
 @dataclass(frozen=True)
-class AtsmdoConfig:
+class AtsmdoConfig(ObserverCommonConfig):
     """ATSMDO of ref. [44] (§6.2: K1 = 1, K2 = 0.1, K3 = 3, K4 = 0.05, m = 2, n = 1, rho = 0.07).
 
     The paper asks ``2 n > m > n > 0`` yet uses m = 2, n = 1; we accept
@@ -154,7 +219,7 @@ class AtsmdoConfig:
 
 
 @dataclass(frozen=True)
-class NesoConfig:
+class NesoConfig(ObserverCommonConfig):
     """NESO of ref. [45] (§6.2: g(e) = e, epsilon = 0.1).
 
     ``g`` may be ``linear`` (``g(e) = e``) or ``fal`` (``|e|^alpha sgn(e)``
@@ -179,29 +244,61 @@ class NoObserverConfig:
 
 # ------------------------------------------------------------------- observers
 class DisturbanceObserver(ABC):
-    """Common propagation of every observer (see the module docstring).
+    """Common propagation of every observer (see the module docstring), with its fail-safe bounds.
 
     Parameters
     ----------
     params : MecanumParams
-        Nominal robot parameters (for ``B_bar``).
+        Nominal robot parameters (for ``B_bar`` and the estimate caps).
     config : instance of ``config_type``, optional
         The law's gains (the class's defaults when omitted).
+
+    Attributes
+    ----------
+    resets : int
+        Times the observer re-anchored or restarted itself (jump, divergence).
+    estimate_rejections : int
+        Updates whose estimate was capped or whose inputs were rejected.
+    gain_limitations : int
+        Updates whose correction gain was limited to ``max_loop_gain / T``.
+    last_event : str or None
+        Reason code of the latest update's event (``observer_reset_jump``,
+        ``observer_reset_divergence``, ``estimate_capped``,
+        ``observer_gain_limited``, ``observer_input_rejected``), None when
+        it had none. A reset outranks a cap in the same update.
+    estimate_body : numpy.ndarray, shape (3,)
+        What :meth:`update` returned last (after the optional low-pass).
+    raw_estimate_body : numpy.ndarray, shape (3,)
+        The law's estimate before the low-pass (capped).
     """
 
     name = "base"
     config_type: type = NoObserverConfig
+    #: True when the law's correction is a function L(s) that the gain limit may scale (not ATSMDO's).
+    gain_limited_law = True
 
     def __init__(self, params: MecanumParams, config: Any = None) -> None:
         self.config = config if config is not None else self.config_type()
         self.params = params
         self._jr = wheel_to_body_jacobian(params)
-        self._z_hat: np.ndarray | None = None
-        self._correction = np.zeros(3)  # L(s) in world axes [m/s, m/s, rad/s]
-        self._phi_prev = 0.0
-        self.estimate_body = np.zeros(3)
-        self.sliding_variable = np.zeros(3)
-        self._reset_law()
+        self.resets = 0
+        self.estimate_rejections = 0
+        self.gain_limitations = 0
+        self.last_event: str | None = None
+        self.estimate_cap = self._estimate_cap()
+        self.reset()
+
+    def _estimate_cap(self) -> np.ndarray:
+        """Per-axis cap on ``|f_hat|`` (3,) [m/s, m/s, rad/s]; inf where there is none."""
+        cap = np.full(3, np.inf)
+        wheel = getattr(self.config, "estimate_limit_wheel_speed_rad_s", 0.0)
+        if wheel > 0.0:
+            speed = self.params.wheel_radius_m * wheel
+            cap = np.array([speed, speed, speed / self.params.lever_m])
+        tighter = getattr(self.config, "estimate_limit", None)
+        if tighter is not None:
+            cap = np.minimum(cap, np.asarray(tighter, dtype=float))
+        return cap
 
     @property
     def initialised(self) -> bool:
@@ -209,16 +306,22 @@ class DisturbanceObserver(ABC):
         return self._z_hat is not None
 
     def reset(self, pose: np.ndarray | None = None) -> None:
-        """Start again; with a pose, take it as ``z_hat(0)`` (``s(0) = 0``)."""
+        """Start again; with a pose, take it as ``z_hat(0)`` (``s(0) = 0`` when it is the measured one).
+
+        The event counters are kept: they count what the observer did by
+        itself over its life (a caller's reset is the caller's to report).
+        """
         self._z_hat = None if pose is None else np.asarray(pose, float).copy()
-        self._correction = np.zeros(3)
+        self._filtered_pose = None if pose is None else self._z_hat.copy()
+        self._correction = np.zeros(3)  # L(s) in world axes [m/s, m/s, rad/s]
         self._phi_prev = 0.0 if pose is None else float(pose[2])
         self.estimate_body = np.zeros(3)
+        self.raw_estimate_body = np.zeros(3)
         self.sliding_variable = np.zeros(3)
         self._reset_law()
 
     def update(self, pose: np.ndarray, wheel_speeds: np.ndarray, sample_time_s: float) -> np.ndarray:
-        """Advance one sample and return ``f_hat`` in the body frame (3,).
+        """Advance one sample and return ``f_hat`` in the body frame (3,), always finite and capped.
 
         Parameters
         ----------
@@ -229,25 +332,147 @@ class DisturbanceObserver(ABC):
         sample_time_s : float
             ``T`` [s] since the previous call.
         """
+        self.last_event = None
         pose = np.asarray(pose, dtype=float)
+        wheels = np.asarray(wheel_speeds, dtype=float)
         if self._z_hat is None:
+            if not np.isfinite(pose).all():
+                return self._reject_input()
             self.reset(pose)
             return self.estimate_body.copy()
-        phi_mid = self._phi_prev + 0.5 * wrap_angle(pose[2] - self._phi_prev)
-        kinematic = rotation(phi_mid) @ (self._jr @ np.asarray(wheel_speeds, dtype=float))
-        self._z_hat = self._z_hat + sample_time_s * (kinematic + self._correction)
-        s = pose - self._z_hat
+        if not (np.isfinite(pose).all() and np.isfinite(wheels).all() and sample_time_s > 0.0
+                and math.isfinite(sample_time_s)):
+            return self._reject_input()
+        c = self.config
+        dt = sample_time_s
+        if getattr(c, "pose_filter_time_constant_s", 0.0) > 0.0:
+            measured, innovation = self._prefilter(pose, wheels, dt)
+        else:
+            measured, innovation = pose, None
+        phi_mid = self._phi_prev + 0.5 * wrap_angle(measured[2] - self._phi_prev)
+        kinematic = rotation(phi_mid) @ (self._jr @ wheels)
+        z_hat = self._z_hat + dt * (kinematic + self._correction)
+        s = measured - z_hat
         s[2] = wrap_angle(s[2])
+        if innovation is None:
+            innovation = s
+        if self._is_jump(innovation):
+            return self._reanchor(pose)
         # Keep z_hat's heading next to the measurement (no 2 pi offsets).
-        self._z_hat[2] = pose[2] - s[2]
+        z_hat[2] = measured[2] - s[2]
+        self._z_hat = z_hat
         self.sliding_variable = s
-        self._correction = self._law(s, sample_time_s)
-        self._phi_prev = float(pose[2])
-        self.estimate_body = rotation(pose[2]).T @ self._correction
+        saved = self._law_state()
+        correction = self._law(s, dt)
+        correction = self._limit_gain(s, correction, dt, saved)
+        if not (np.isfinite(correction).all() and self._law_finite()):
+            return self._restart(pose, EVENT_RESET_DIVERGENCE)
+        self._phi_prev = float(measured[2])
+        estimate = rotation(measured[2]).T @ correction
+        if (np.abs(estimate) > self.estimate_cap).any():
+            estimate = np.clip(estimate, -self.estimate_cap, self.estimate_cap)
+            # The propagation uses the capped value too, so z_hat cannot run away behind the cap.
+            correction = rotation(measured[2]) @ estimate
+            self._on_capped()
+            self.estimate_rejections += 1
+            self.last_event = EVENT_ESTIMATE_CAPPED
+        self._correction = correction
+        self.raw_estimate_body = estimate
+        self.estimate_body = self._low_pass(estimate, dt)
         return self.estimate_body.copy()
 
+    # ------------------------------------------------------------ fail-safe
+    def _is_jump(self, innovation: np.ndarray) -> bool:
+        c = self.config
+        limit_xy, limit_phi = getattr(c, "reset_jump_m", 0.0), getattr(c, "reset_jump_rad", 0.0)
+        return bool((limit_xy > 0.0 and max(abs(innovation[0]), abs(innovation[1])) > limit_xy)
+                    or (limit_phi > 0.0 and abs(innovation[2]) > limit_phi))
+
+    def _reanchor(self, pose: np.ndarray) -> np.ndarray:
+        """A pose jump: z_hat (and the pre-filter) restart at the measurement; the estimate is kept."""
+        self._z_hat = pose.copy()
+        self._filtered_pose = pose.copy()
+        self._phi_prev = float(pose[2])
+        self.sliding_variable = np.zeros(3)
+        self._reanchor_law()
+        self.resets += 1
+        self.last_event = EVENT_RESET_JUMP
+        return self.estimate_body.copy()
+
+    def _restart(self, pose: np.ndarray, event: str) -> np.ndarray:
+        """A broken state: start again from the measurement with a zero estimate and the initial gains."""
+        self.reset(pose)
+        self.resets += 1
+        self.last_event = event
+        return self.estimate_body.copy()
+
+    def _reject_input(self) -> np.ndarray:
+        self.estimate_rejections += 1
+        self.last_event = EVENT_INPUT_REJECTED
+        return self.estimate_body.copy()
+
+    def _limit_gain(self, s: np.ndarray, correction: np.ndarray, dt: float, saved: Any) -> np.ndarray:
+        """Scale axes whose gain ``L_i / s_i`` exceeds ``max_loop_gain / dt``; undo this update's adaptation."""
+        limit = getattr(self.config, "max_loop_gain", 0.0)
+        if limit <= 0.0 or not self.gain_limited_law:
+            return correction
+        bound = (limit / dt) * np.abs(s)
+        over = np.abs(correction) > bound
+        if not over.any():
+            return correction
+        self._restore_law_state(saved)
+        self.gain_limitations += 1
+        self.last_event = EVENT_GAIN_LIMITED
+        return np.where(over, np.sign(correction) * bound, correction)
+
+    # ------------------------------------------------------- noise options
+    def _prefilter(self, pose: np.ndarray, wheels: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Complementary pose filter: predict with the wheels, correct with dt / (tau + dt).
+
+        The wheel-driven motion passes without lag; what the wheels do not
+        explain (the disturbance, and the noise) passes through a first-order
+        low-pass of time constant tau. (Predicting with the estimate too would
+        feed the observer its own correction back: it oscillates.)
+
+        Returns the filtered pose and the raw innovation (measurement minus
+        prediction), which the jump check uses, so a filtered jump is still seen.
+        """
+        previous = self._filtered_pose
+        phi_mid = float(previous[2]) + 0.5 * wrap_angle(float(pose[2]) - float(previous[2]))
+        predicted = previous + dt * (rotation(phi_mid) @ (self._jr @ wheels))
+        innovation = pose - predicted
+        innovation[2] = wrap_angle(innovation[2])
+        gain = dt / (self.config.pose_filter_time_constant_s + dt)
+        filtered = predicted + gain * innovation
+        self._filtered_pose = filtered
+        return filtered, innovation
+
+    def _low_pass(self, estimate: np.ndarray, dt: float) -> np.ndarray:
+        tau = getattr(self.config, "estimate_filter_time_constant_s", 0.0)
+        if tau <= 0.0:
+            return estimate
+        return self.estimate_body + (dt / (tau + dt)) * (estimate - self.estimate_body)
+
+    # ------------------------------------------------------------ law hooks
     def _reset_law(self) -> None:
         """Reset adaptive gains and internal states of the correction law."""
+
+    def _reanchor_law(self) -> None:
+        """Forget what depends on the old s history after a jump (adapted gains are kept)."""
+
+    def _on_capped(self) -> None:
+        """The estimate was capped (a law with an integrator stops it winding up)."""
+
+    def _law_state(self) -> Any:
+        """A copy of the adaptive state, restored when the gain limit acts (None: nothing adapts)."""
+        return None
+
+    def _restore_law_state(self, state: Any) -> None:
+        """Undo this update's adaptation."""
+
+    def _law_finite(self) -> bool:
+        """True while the law's internal state is finite."""
+        return True
 
     @abstractmethod
     def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
@@ -256,6 +481,11 @@ class DisturbanceObserver(ABC):
     def gains(self) -> dict[str, list[float]]:
         """Current (possibly adapted) gains, for diagnostics."""
         return {}
+
+    def counters(self) -> dict[str, Any]:
+        """The event counters and the last event, for diagnostics and metrics."""
+        return {"observer_resets": self.resets, "estimate_rejections": self.estimate_rejections,
+                "gain_limitations": self.gain_limitations, "last_event": self.last_event}
 
 
 class NoObserver(DisturbanceObserver):
@@ -299,13 +529,25 @@ class AvpsmoObserver(DisturbanceObserver):
         a = np.minimum(np.abs(s), _ABS_CAP)
         sat = saturation(s, c.boundary_layer)
         lambda1, lambda2 = self.powers(s)
-        pow1, pow2 = np.power(a, lambda1), np.power(a, lambda2)
+        with np.errstate(over="ignore"):  # an overflow gives inf, which the divergence check then restarts
+            pow1, pow2 = np.power(a, lambda1), np.power(a, lambda2)
         # Adaptive laws (37), forward Euler over one sample.
         self.k1 = self.k1 + sample_time_s * np.asarray(c.xi) * s * s
         self.k2 = self.k2 + sample_time_s * np.asarray(c.varsigma) * s * sat
         self.k3 = self.k3 + sample_time_s * np.asarray(c.kappa) * pow1 * a
         self.k4 = self.k4 + sample_time_s * np.asarray(c.sigma) * pow2 * a
         return self.k1 * s + (self.k2 + self.k3 * pow1 + self.k4 * pow2) * sat
+
+    def _law_state(self) -> tuple[np.ndarray, ...]:
+        return self.k1, self.k2, self.k3, self.k4
+
+    def _restore_law_state(self, state: tuple[np.ndarray, ...]) -> None:
+        # The adaptive laws replace the arrays (never update in place), so the saved ones are intact.
+        self.k1, self.k2, self.k3, self.k4 = state
+
+    def _law_finite(self) -> bool:
+        # Gains only grow from positive values: their sum is finite exactly when each is.
+        return bool(np.isfinite(self.k1 + self.k2 + self.k3 + self.k4).all())
 
     def gains(self) -> dict[str, list[float]]:
         return {"k1": self.k1.tolist(), "k2": self.k2.tolist(), "k3": self.k3.tolist(), "k4": self.k4.tolist()}
@@ -359,10 +601,21 @@ class AtsmdoObserver(DisturbanceObserver):
 
     name = "atsmdo"
     config_type = AtsmdoConfig
+    gain_limited_law = False  # its estimate follows the measured rate, not a gain times s
 
     def _reset_law(self) -> None:
         self._e_prev = np.zeros(3)
         self.alpha_hat = np.zeros(3)
+
+    def _reanchor_law(self) -> None:
+        self._e_prev = np.zeros(3)  # s restarts at 0: no jump in e_dot
+
+    def _on_capped(self) -> None:
+        # The integral term must not wind up behind the cap.
+        self.alpha_hat = np.clip(self.alpha_hat, -self.estimate_cap, self.estimate_cap)
+
+    def _law_finite(self) -> bool:
+        return bool(np.isfinite(self.alpha_hat).all() and np.isfinite(self._e_prev).all())
 
     def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
         c = self.config

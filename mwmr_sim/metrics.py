@@ -10,6 +10,21 @@ Definitions (also in the README):
   (``max_i,k |f_i,k|``) on every axis until the end; ``null`` for plain MPC.
 * ``constraint_violations``: samples where ``|u| > u_max``, ``|du| > du_max``,
   ``|w| > w_max`` or ``|w_k - w_{k-1}| / T > a_max`` (1e-9 tolerance).
+* ``chattering_rad_s2``: total variation of the wheel commands per second,
+  ``sum_k sum_i |w_i,k - w_i,k-1| / duration`` [rad/s^2] (what the drives
+  and the gearboxes have to follow).
+* ``non_finite_commands``: steps whose command was not finite (zeros sent).
+* ``observer_resets``, ``estimate_rejections``, ``gain_limitations``: the
+  observer's own fail-safe events (:mod:`mwmr_control.observers`).
+* ``uncompensated_steps``: steps where a controller with an observer sent
+  the plain MPC command (no estimate fed forward), for any reason;
+  ``tracker_reasons`` counts every step the tracker did not report ``ok``.
+* ``stale_odometry_steps``: control instants at which no new odometry sample
+  had arrived (the controller reused the previous one).
+
+Tracking errors use the true pose at ``t_k`` (the batch runner logs it; a
+ROS log carries only the measured one, which equals it without noise or
+delay).
 """
 
 from __future__ import annotations
@@ -71,6 +86,14 @@ def run_metrics(log: RunLog, scenario: Scenario) -> dict[str, Any]:
     solve_ms = log.solve_time_s * 1e3
     step_ms = log.step_time_s * 1e3
     has_observer = log.controller != "mpc"
+    duration = len(log.time_s) * t_s
+    finite_w = np.where(np.isfinite(w), w, 0.0)
+    chattering = float(np.sum(np.abs(np.diff(finite_w, axis=0)))) / duration if duration > 0 else 0.0
+    if log.compensated is not None and has_observer:
+        uncompensated = int(np.count_nonzero(~log.compensated))
+    else:
+        uncompensated = 0
+    stale = int(np.count_nonzero(~log.fresh_odometry[1:])) if log.fresh_odometry is not None else 0
     return {
         "controller": log.controller,
         "run_index": log.run_index,
@@ -87,7 +110,25 @@ def run_metrics(log: RunLog, scenario: Scenario) -> dict[str, Any]:
         "step_time_ms": {"median": float(np.median(step_ms)), "p99": float(np.percentile(step_ms, 99))},
         "solver_failures": int(np.count_nonzero(~log.solved)),
         "steps": int(len(log.time_s)),
+        "chattering_rad_s2": chattering,
+        "non_finite_commands": int(log.non_finite_commands) + int(np.count_nonzero(~np.all(np.isfinite(w), axis=1))),
+        "observer_resets": int(log.observer_resets),
+        "estimate_rejections": int(log.estimate_rejections),
+        "gain_limitations": int(log.gain_limitations),
+        "uncompensated_steps": uncompensated,
+        "stale_odometry_steps": stale,
+        "tracker_reasons": dict(log.tracker_reasons),
+        "observer_events": _event_summary(log.observer_events),
     }
+
+
+def _event_summary(events: list[tuple[float, str]]) -> dict[str, Any]:
+    """``{code: {"count": n, "first_s": t}}`` of the observer's events."""
+    out: dict[str, Any] = {}
+    for time_s, code in events:
+        entry = out.setdefault(code, {"count": 0, "first_s": float(time_s)})
+        entry["count"] += 1
+    return out
 
 
 def write_run_csv(log: RunLog, path: Path) -> None:
@@ -116,6 +157,13 @@ def summarize(per_run: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "coupling_residual_max": float(max(r["coupling_residual_max"] for r in runs)),
             "solver_failures": int(sum(r["solver_failures"] for r in runs)),
             "median_solve_time_ms": float(np.median([r["solve_time_ms"]["median"] for r in runs])),
+            "median_steady_position_error_m": float(np.median([max(r["steady_max_abs_error"][:2]) for r in runs])),
+            "median_steady_heading_error_rad": float(np.median([r["steady_max_abs_error"][2] for r in runs])),
+            "median_chattering_rad_s2": float(np.median([r.get("chattering_rad_s2", 0.0) for r in runs])),
+            "non_finite_commands": int(sum(r.get("non_finite_commands", 0) for r in runs)),
+            "observer_resets": int(sum(r.get("observer_resets", 0) for r in runs)),
+            "estimate_rejections": int(sum(r.get("estimate_rejections", 0) for r in runs)),
+            "uncompensated_steps": int(sum(r.get("uncompensated_steps", 0) for r in runs)),
         }
     return out
 
@@ -124,7 +172,8 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
     """A fixed-width table of :func:`summarize`'s output, units in the header."""
     header = (
         f"{'controller':<10} {'runs':>4} {'IAE [m s+rad s]':>15} {'IAE f [..]':>11} {'steady pos [mm]':>15} "
-        f"{'steady yaw [mrad]':>17} {'conv. [s]':>9} {'viol.':>5} {'coupling':>9} {'fails':>5} {'solve [ms]':>10}"
+        f"{'steady yaw [mrad]':>17} {'conv. [s]':>9} {'viol.':>5} {'coupling':>9} {'fails':>5} {'solve [ms]':>10} "
+        f"{'med. pos [mm]':>13} {'chatter [rad/s2]':>16} {'non-fin.':>8} {'resets':>6} {'rej.':>5} {'uncomp.':>7}"
     )
     lines = [header, "-" * len(header)]
     for name, s in summary.items():
@@ -135,6 +184,10 @@ def format_table(summary: dict[str, dict[str, Any]]) -> str:
             f"{name:<10} {s['runs']:>4} {s['median_iae_sum']:>15.4f} {s['median_iae_disturbance_sum']:>11.4f} "
             f"{1e3 * s['max_steady_position_error_m']:>15.3f} {1e3 * s['max_steady_heading_error_rad']:>17.3f} "
             f"{conv:>9} {s['constraint_violations']:>5} {s['coupling_residual_max']:>9.1e} "
-            f"{s['solver_failures']:>5} {s['median_solve_time_ms']:>10.4f}"
+            f"{s['solver_failures']:>5} {s['median_solve_time_ms']:>10.4f} "
+            f"{1e3 * s.get('median_steady_position_error_m', float('nan')):>13.3f} "
+            f"{s.get('median_chattering_rad_s2', float('nan')):>16.3f} {s.get('non_finite_commands', 0):>8} "
+            f"{s.get('observer_resets', 0):>6} {s.get('estimate_rejections', 0):>5} "
+            f"{s.get('uncompensated_steps', 0):>7}"
         )
     return "\n".join(lines)

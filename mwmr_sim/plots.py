@@ -13,6 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 from mwmr_control.model import coupling_residual  # noqa: E402
@@ -159,6 +160,8 @@ def write_all_figures(
         plot_wheel_speeds(logs, out_dir / "wheel_speeds.png", f"Wheel-speed commands ({suffix})"),
         plot_coupling(logs, out_dir / "coupling.png", f"Coupling constraint w1 + w2 = w3 + w4 ({suffix})"),
     ]
+    if any(log.measured_pose is not None and np.any(log.measured_pose != log.pose) for log in logs):
+        paths.append(plot_measurement_view(logs, out_dir / "measurement.png", f"What the controller saw ({suffix})"))
     if any(log.controller != "mpc" for log in logs):
         paths.append(plot_disturbance_estimates(logs, out_dir / "disturbance_estimates.png",
                                                 f"Lumped disturbance and estimates ({suffix})"))
@@ -170,3 +173,109 @@ def write_all_figures(
                                        f"Disturbance-estimation IAE over {len(runs)} runs ({scenario_name})",
                                        "IAE [m] / [rad]"))
     return paths
+
+
+def plot_measurement_view(logs: Sequence[RunLog], path: Path, title: str) -> Path:
+    """What the controller measured against the truth: pose error of the published pose, per axis."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for log in logs:
+        if log.measured_pose is None:
+            continue
+        err = log.measured_pose - log.pose
+        err[:, 2] = (err[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        for i, ax in enumerate(axes):
+            ax.plot(log.time_s, err[:, i], lw=0.8, color=COLORS.get(log.controller), label=_label(log.controller))
+    return _finish_panels(fig, axes, ("x_meas - x [m]", "y_meas - y [m]", "phi_meas - phi [rad]"),
+                          f"{title}: measured minus true pose at t_k", path)
+
+
+def plot_odometry_sources(runs: dict[str, RunLog], path: Path, title: str) -> Path:
+    """One controller with each odometry source: path, what the observer estimates, true tracking error.
+
+    Parameters
+    ----------
+    runs : dict of str to RunLog
+        Odometry source name -> the run with it.
+    """
+    styles = {"measured_pose": ("tab:red", "-"), "wheel_odometry": ("tab:blue", "-")}
+    fig = plt.figure(figsize=(12, 10))
+    grid = fig.add_gridspec(4, 2)
+    ax_path = fig.add_subplot(grid[:, 0])
+    ref = next(iter(runs.values())).reference
+    ax_path.plot(ref[:, 0], ref[:, 1], "k--", lw=2.0, label="reference")
+    axes = [fig.add_subplot(grid[i, 1]) for i in range(4)]
+    truth = next(iter(runs.values()))
+    for i, name in enumerate(("f_x [m/s]", "f_y [m/s]", "f_w [rad/s]")):
+        axes[i].plot(truth.time_s, truth.disturbance[:, i], "k-", lw=1.5, label="true f")
+    for source, log in runs.items():
+        color, _ = styles.get(source, ("tab:gray", "-"))
+        ax_path.plot(log.pose[:, 0], log.pose[:, 1], color=color, lw=1.2, label=f"{source}: true path")
+        if log.measured_pose is not None:
+            ax_path.plot(log.measured_pose[:, 0], log.measured_pose[:, 1], color=color, lw=0.8, ls=":",
+                         label=f"{source}: published pose")
+        for i in range(3):
+            axes[i].plot(log.time_s, log.estimate[:, i], color=color, lw=0.8, label=f"f_hat from {source}")
+        err = tracking_error(log)
+        axes[3].plot(log.time_s, np.hypot(err[:, 0], err[:, 1]), color=color, lw=1.0, label=source)
+    for ax, name in zip(axes, ("f_x [m/s]", "f_y [m/s]", "f_w [rad/s]", "true |position error| [m]")):
+        ax.set_ylabel(name)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=7)
+    axes[3].legend(loc="upper left", fontsize=7)
+    axes[3].set_xlabel("time [s]")
+    ax_path.set_xlabel("x [m]")
+    ax_path.set_ylabel("y [m]")
+    ax_path.axis("equal")
+    ax_path.grid(True, alpha=0.3)
+    ax_path.legend(loc="best", fontsize=7)
+    ax_path.set_title(title)
+    return _save(fig, path)
+
+
+def _sweep_axis(ax: plt.Axes, result: dict[str, Any], points: Sequence[Any], factor: str, key: str,
+                scale: float = 1.0) -> None:
+    from mwmr_sim.robustness import factor_curve
+
+    for controller in result["controllers"]:
+        levels, values = factor_curve(result["summary"], points, factor, controller, key)
+        ax.plot(levels, [scale * v for v in values], "o-", color=COLORS.get(controller), label=_label(controller))
+    base = result["base_levels"].get(factor)
+    if base is not None:
+        ax.axvline(base, color="k", lw=0.8, ls=":", label="base scenario")
+    ax.grid(True, alpha=0.3, which="both")
+
+
+def plot_sweep_factor(result: dict[str, Any], points: Sequence[Any], factor: str, path: Path) -> Path:
+    """Median IAE and steady error against one factor's level, one line per controller."""
+    from mwmr_sim.robustness import FACTORS
+
+    info = FACTORS[factor]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    _sweep_axis(axes[0], result, points, factor, "median_iae")
+    _sweep_axis(axes[1], result, points, factor, "median_steady_position_m", 1e3)
+    axes[0].set_ylabel("median tracking IAE x + y + phi [m s + rad s]")
+    axes[1].set_ylabel("median steady position error [mm]")
+    for ax in axes:
+        ax.set_xlabel(f"{info.label} [{info.unit}]")
+        ax.set_yscale("log")
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"Robustness to {info.label} ({result['base_scenario']}, {len(result['seeds'])} seeds, "
+                 "other factors at the base scenario's values)")
+    return _save(fig, path)
+
+
+def plot_sweep_overview(result: dict[str, Any], points: Sequence[Any], path: Path) -> Path:
+    """Median IAE against every factor (one panel each), one line per controller."""
+    from mwmr_sim.robustness import FACTORS
+
+    factors = list(result["levels"])
+    fig, axes = plt.subplots(1, len(factors), figsize=(4.2 * len(factors), 4.5), squeeze=False)
+    for ax, factor in zip(axes[0], factors):
+        _sweep_axis(ax, result, points, factor, "median_iae")
+        info = FACTORS[factor]
+        ax.set_xlabel(f"{info.label} [{info.unit}]", fontsize=8)
+        ax.set_yscale("log")
+    axes[0][0].set_ylabel("median tracking IAE [m s + rad s]")
+    axes[0][0].legend(loc="best", fontsize=7)
+    fig.suptitle(f"Robustness campaign on {result['base_scenario']}: one factor at a time")
+    return _save(fig, path)

@@ -1,15 +1,17 @@
 """Scenario files (``config/scenarios/*.yaml``): one simulation case, fully specified.
 
 A scenario names the robot, the reference, the start pose, the disturbance,
-the MPC, wheel limits, every observer's parameters and the plant options.
-Case 2's Monte Carlo is described by per-run steps: run ``n_e`` (1-based)
-starts at ``initial_pose + n_e * initial_pose_step_per_run`` and scales the
-disturbance by ``n_e * disturbance_scale_per_run``.
+the MPC, wheel limits, every observer's parameters, the plant options and
+the loop's wiring (``loop:``, :class:`LoopConfig`). Case 2's Monte Carlo is
+described by per-run steps: run ``n_e`` (1-based) starts at
+``initial_pose + n_e * initial_pose_step_per_run``, scales the disturbance
+by ``n_e * disturbance_scale_per_run`` and seeds the plant's random streams
+with ``plant.seed + n_e - 1``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -20,6 +22,7 @@ from mwmr_control.model import MecanumParams
 from mwmr_control.mpc import MpcConfig
 from mwmr_control.observers import OBSERVERS, observer_config
 from mwmr_control.reference import ReferenceTrajectory, reference_from_config
+from mwmr_control.schema import param, validate_fields
 from mwmr_control.share import load_yaml_mapping, resolve_scenario_path
 from mwmr_control.validation import (
     ConfigError,
@@ -31,6 +34,26 @@ from mwmr_control.validation import (
 )
 from mwmr_sim.disturbance import SinusoidalDisturbance, disturbance_from_config
 from mwmr_sim.plant import PlantConfig
+from mwmr_sim.simulated_base import samples_per_period
+
+#: Wheel inputs the batch runner can give the observer (LoopConfig.observer_wheel_input).
+OBSERVER_WHEEL_INPUTS = ("command", "encoders")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the batch runner wires the loop (the nodes' equivalents are their topic remappings)."""
+
+    observer_wheel_input: str = param(
+        "command", "wheel speeds the observer integrates between two odometry samples: command (the command sent "
+        "over the last period, the paper's v) or encoders (the mean measured speeds between the two odometry "
+        "stamps, from joint_states positions)", choices=OBSERVER_WHEEL_INPUTS)
+    observer_initial_pose: tuple[float, ...] | None = param(
+        None, "z_hat(0) of the observer; unset: the first measured pose (s(0) = 0); [0, 0, 0] starts it far from "
+        "the truth", "m, m, rad", lower=-1e6, upper=1e6, length=3, kind="float_list")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
 
 @dataclass(frozen=True)
 class Scenario:
@@ -50,10 +73,12 @@ class Scenario:
     limits : WheelLimits
     observers : dict of str to config dataclass
     plant : PlantConfig
+        Its ``seed`` already includes the run's offset (``seed + n_e - 1``).
     runs : int
         Default number of Monte Carlo runs (1: a single case).
     source : dict
         The YAML mapping the scenario came from (stored in logs).
+    loop : LoopConfig
     """
 
     name: str
@@ -70,6 +95,7 @@ class Scenario:
     plant: PlantConfig
     runs: int
     source: dict[str, Any] = field(repr=False)
+    loop: LoopConfig = field(default_factory=LoopConfig)
     path: Path | None = None
 
     @property
@@ -112,6 +138,8 @@ def scenario_from_mapping(
         raise ConfigError(f"mpc.sample_time_s = {mpc.sample_time_s!r} is invalid: allowed sample_time_s = {sample_time}")
     limits = config_from_mapping(WheelLimits, source.get("limits"), "limits")
     plant = config_from_mapping(PlantConfig, source.get("plant"), "plant")
+    samples_per_period(plant, sample_time)  # the odometry rate must fit the control period
+    loop = config_from_mapping(LoopConfig, source.get("loop"), "loop")
     observer_values = dict(source.get("observers") or {})
     for key in observer_values:
         if key not in OBSERVERS:
@@ -135,6 +163,9 @@ def scenario_from_mapping(
         disturbance = disturbance.scaled(scale * disturbance.scale)
     if monte_carlo:
         pose = pose + run_index * step
+    if run_index > 1:
+        # Each run draws its own noise, jitter and slip.
+        plant = replace(plant, seed=(plant.seed + run_index - 1) % 2**32)
     return Scenario(
         name=str(source.get("name", path.stem if path else "scenario")),
         run_index=run_index,
@@ -151,4 +182,5 @@ def scenario_from_mapping(
         runs=runs,
         source=source,
         path=path,
+        loop=loop,
     )

@@ -61,9 +61,14 @@ def test_experiment_tool_writes_metrics_csv_and_figures(tmp_path, capsys):
     assert len(data["per_run"]) == 4
     for key in ("iae", "iae_disturbance", "steady_max_abs_error", "observer_convergence_s", "max_abs_u",
                 "max_abs_du", "max_abs_wheel_speed", "constraint_violations", "coupling_residual_max",
-                "solve_time_ms", "solver_failures"):
+                "solve_time_ms", "solver_failures", "observer_resets", "estimate_rejections", "uncompensated_steps",
+                "non_finite_commands", "chattering_rad_s2", "stale_odometry_steps", "tracker_reasons"):
         assert key in data["per_run"][0]
     assert data["wall_time_s"] > 0
+    for key in ("observer_resets", "estimate_rejections", "uncompensated_steps", "non_finite_commands",
+                "median_steady_position_error_m", "median_chattering_rad_s2"):
+        assert key in data["summary"]["avpsmo"], key
+    assert data["summary"]["avpsmo"]["observer_resets"] == 0 and data["summary"]["avpsmo"]["uncompensated_steps"] == 0
     header = (tmp_path / "csv" / "avpsmo_run01.csv").read_text().splitlines()[0]
     assert header == "t,x,y,phi,x_ref,y_ref,phi_ref,w1,w2,w3,w4,f_x,f_y,f_w,fhat_x,fhat_y,fhat_w"
     for name in ("trajectory", "tracking_errors", "disturbance_estimates", "wheel_speeds", "coupling",
@@ -79,3 +84,41 @@ def test_bad_scenario_value_names_the_parameter(tmp_path):
     with pytest.raises(ConfigError, match=r"mpc.prediction_horizon = 0 is invalid: allowed an integer in \[1, 200\]"):
         load_scenario(bad)
     assert experiment_main([str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+
+
+def test_paper_cases_run_the_paper_loop():
+    """Defaults: one sample per period at t_k, the true pose, no observer event, nothing uncompensated."""
+    scenario = load_scenario("rectangle", overrides={"duration_s": 10.0})
+    log = run_closed_loop(scenario, "avpsmo")
+    np.testing.assert_array_equal(log.measured_pose, log.pose)
+    np.testing.assert_allclose(log.measurement_time_s, log.time_s, atol=1e-12)
+    assert log.fresh_odometry.all() and log.compensated.all()
+    assert log.observer_resets == log.estimate_rejections == log.gain_limitations == 0 and not log.observer_events
+
+
+def test_set_changes_one_scenario_value(tmp_path):
+    code = experiment_main(["s_shape", "--controllers", "mpc", "--runs", "1", "--duration", "3", "--no-plots",
+                            "--set", "plant.odom_delay_s=0.1", "--set", "plant.odom_rate_hz=50",
+                            "--out", str(tmp_path), "--jobs", "1", "--quiet"])
+    assert code == 0
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert data["per_run"][0]["steps"] == 30
+    assert experiment_main(["s_shape", "--set", "plant.odom_rate_hz=33", "--out", str(tmp_path / "b"),
+                            "--quiet"]) == 2
+    assert experiment_main(["s_shape", "--set", "nonsense", "--out", str(tmp_path / "c"), "--quiet"]) == 2
+
+
+def test_realistic_case_runs_with_every_controller_safely(tmp_path):
+    code = experiment_main(["realistic", "--runs", "1", "--duration", "25", "--out", str(tmp_path), "--jobs", "1",
+                            "--quiet", "--compare-odometry-sources"])
+    assert code == 0
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    for name, s in data["summary"].items():
+        assert s["constraint_violations"] == 0 and s["non_finite_commands"] == 0, name
+        assert s["uncompensated_steps"] == 0, name
+    assert (tmp_path / "figures" / "measurement.png").stat().st_size > 10_000
+    assert (tmp_path / "figures" / "odometry_sources.png").stat().st_size > 10_000
+    sources = data["odometry_sources"]
+    # Dead reckoning does not see the disturbance: the published pose drifts away from the truth.
+    assert abs(sources["wheel_odometry"]["final_published_minus_true_pose"][0]) > \
+        3 * abs(sources["measured_pose"]["final_published_minus_true_pose"][0])

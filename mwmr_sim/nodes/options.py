@@ -93,8 +93,10 @@ class ReplayOptions:
 
 PLANT_NODE = NodeSchema(
     "plant_node",
-    "Simulated Mecanum base. Lockstep by default (deterministic); set lockstep: false for a wall-clock plant. "
-    "The plant block defaults to the scenario's values; a parameter file overrides them.",
+    "Simulated Mecanum base: publishes odom and joint_states as a base does (rate, delay, noise per the plant "
+    "block) and sim/disturbance, sim/ground_truth (truth, for reports). Lockstep by default (deterministic); set "
+    "lockstep: false for a wall-clock plant. The plant block defaults to the scenario's values; a parameter file "
+    "overrides them.",
     (Section("", PlantNodeOptions), Section("plant.", PlantConfig)),
 )
 

@@ -1,15 +1,36 @@
 """``plant_node``: the simulated Mecanum base as a ROS 2 node.
 
-Publishes ``odom`` (nav_msgs/Odometry: pose of ``base_link`` in ``odom``,
-twist in ``base_link``), ``sim/disturbance`` (the true lumped disturbance,
-TwistStamped in ``base_link``) and, in lockstep mode, ``/clock``. Subscribes
-``wheel_commands`` (sensor_msgs/JointState, velocities by joint name).
+Publishes, like a real base and its localisation:
 
-Lockstep: publishes ``t_k``, waits for the wheel command stamped ``t_k``,
-integrates to ``t_{k+1}``; it starts once its odometry has the expected
-number of matched subscribers and a command publisher is matched, and exits
-after ``duration_s``. Real-time: integrates on a wall timer holding the last
-command; a command older than ``command_timeout_s`` is replaced by zeros.
+* ``odom`` (nav_msgs/Odometry: pose of ``base_link`` in ``odom``, twist in
+  ``base_link``), stamped with its *measurement* time: the measured pose or
+  the wheel dead reckoning (``plant.odometry_source``), with the plant's
+  noise, rate and transport delay;
+* ``joint_states`` (sensor_msgs/JointState: the wheels by joint name,
+  ``position`` = encoder angles [rad], ``velocity`` = drive speeds [rad/s]),
+  with the same stamps and delivery as the odometry samples;
+
+and for recorders and reports only (simulation truth, stamped with the
+control instant ``t_k``): ``sim/disturbance`` (the true lumped disturbance
+with slip pulses, TwistStamped in ``base_link``) and ``sim/ground_truth``
+(nav_msgs/Odometry of the true pose and twist); in lockstep mode ``/clock``.
+Subscribes ``wheel_commands`` (sensor_msgs/JointState, velocities by joint name).
+
+Lockstep (:class:`~mwmr_sim.simulated_base.SimulatedBase`, as the batch
+runner): at ``t_k`` publishes ``/clock``, the joint-state samples delivered
+since ``t_{k-1}`` (each with its own stamp), then ONE odometry message -- the
+newest delivered sample, stamped with its measurement time ``t_m <= t_k``
+(``t_m = t_k`` without delay) -- and waits for the wheel command stamped
+``t_m``, holds it over ``[t_k, t_{k+1}]``. When nothing new was delivered in
+a period the same sample is published again (same stamp) and answered again.
+It starts once its odometry has the expected number of matched subscribers
+and a command publisher is matched, and exits after ``duration_s``.
+
+Real-time: a wall timer at the odometry rate advances the plant one
+odometry period with the newest command (zeros once it is older than
+``command_timeout_s``) and publishes every sample at its delivery time
+(measurement wall time + the sample's delay), a 50 Hz stream for 50 Hz
+odometry; the controller decimates.
 """
 
 from __future__ import annotations
@@ -39,59 +60,82 @@ from mwmr_control.nodes.params import (
 )
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
 from mwmr_sim.nodes.options import PLANT_NODE, PlantNodeOptions
-from mwmr_sim.plant import MecanumPlant, PlantConfig
+from mwmr_sim.plant import PlantConfig
 from mwmr_sim.scenario import load_scenario
+from mwmr_sim.sensors import SensorSample
+from mwmr_sim.simulated_base import SimulatedBase
+
+
+JOINT_DEPTH = 200  # joint_states history depth: 4 s at 50 Hz (subscribers should keep as many)
+
+
+def make_wheel_joint_state(stamp_ns: int, names: list[str], positions: np.ndarray,
+                           velocities: np.ndarray) -> JointState:
+    """``joint_states`` as a base driver publishes it: position [rad] and velocity [rad/s] by joint name."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.position = [float(v) for v in positions]
+    msg.velocity = [float(v) for v in velocities]
+    return msg
 
 
 class PlantNode(ExplainedParameters, Node):
-    """Wraps :class:`mwmr_sim.plant.MecanumPlant`."""
+    """Wraps :class:`mwmr_sim.simulated_base.SimulatedBase`."""
 
     def __init__(self) -> None:
         super().__init__("plant_node")
-        sections = declare_schema(self, PLANT_NODE, skip=("plant.",))
-        self.options: PlantNodeOptions = sections[""].build()
+        sections = declare_schema(self, PLANT_NODE, skip=(PlantConfig,))
+        self.options: PlantNodeOptions = sections[PlantNodeOptions].build()
         scenario = load_scenario(self.options.scenario, self.options.run_index)
         # The scenario's plant options are the declared defaults; a parameter file overrides them.
         self.plant_section = ConfigSection(self, "plant.", PlantConfig, scenario.plant)
         self.scenario = scenario
         self.sample_time_s = scenario.sample_time_s
-        self._step_ns = int(round(self.sample_time_s * NS_PER_S))
         duration = self.options.duration_s or scenario.duration_s
         self.total_steps = int(round(duration / self.sample_time_s))
         self.lockstep = self.options.lockstep
-        self.plant = MecanumPlant(scenario.robot, self.plant_section.build(), scenario.disturbance,
-                                  scenario.initial_pose)
+        self.base = SimulatedBase(scenario.robot, self.plant_section.build(), scenario.disturbance,
+                                  scenario.initial_pose, self.sample_time_s)
         self.wheel_joints = list(self.options.wheel_joint_names)
         qos = contract_qos(self.lockstep)
         self.odom_pub = self.create_publisher(Odometry, "odom", qos)
+        # Several joint-state samples per period (lockstep: all at the tick): a deeper history, so a subscriber
+        # that serves the odometry first cannot lose any under load.
+        self.joint_pub = self.create_publisher(JointState, "joint_states", contract_qos(self.lockstep, JOINT_DEPTH))
         self.disturbance_pub = self.create_publisher(TwistStamped, "sim/disturbance", qos)
+        self.truth_pub = self.create_publisher(Odometry, "sim/ground_truth", qos)
         self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
         self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos)
         self._start_signal = not self.options.wait_for_start_signal
         if not self._start_signal:
             self.create_subscription(Empty, "/sim/start", self._on_start, qos)
-        self._options_section = sections[""]
+        self._options_section = sections[PlantNodeOptions]
         install_validator(self, [self._options_section, self.plant_section], self._reconfigure)
         refuse_unknown_parameters(self)
-        self.k = 0
         self._command = np.zeros(4)
         self._command_received_ns: int | None = None
         self._started = False
+        self._awaited_stamp: int | None = None  # lockstep: the odometry stamp the next command must carry
+        # Real time: (delivery wall time [ns], sample, its wall stamp [ns]) waiting to be published.
+        self._outbox: list[tuple[int, SensorSample, int]] = []
+        self._delivery_timer = None
+        self._samples_done = 0
         if self.lockstep:
             self._start_timer = steady_timer(self, 0.02, self._wait_for_peers)
         else:
-            self.create_timer(self.sample_time_s, self._on_realtime_tick)
+            period = self.sample_time_s / self.base.samples_per_period
+            self._total_samples = self.total_steps * self.base.samples_per_period
+            self.create_timer(period, self._on_realtime_tick)
         self.get_logger().info(
             f"plant_node up: scenario {scenario.name} run {scenario.run_index}, "
-            f"{'lockstep' if self.lockstep else 'real-time'}, {self.total_steps} steps of {self.sample_time_s} s")
+            f"{'lockstep' if self.lockstep else 'real-time'}, {self.total_steps} steps of {self.sample_time_s} s, "
+            f"odometry {self.base.samples_per_period / self.sample_time_s:g} Hz "
+            f"({self.base.config.odometry_source})")
 
-    def _reconfigure(self, touched: set[str]) -> None:
+    def _reconfigure(self, touched: set[type]) -> None:
         """Live changes (only the command timeout is not read-only)."""
         self.options = self._options_section.build()
-
-    @property
-    def stamp_ns(self) -> int:
-        return self.k * self._step_ns
 
     # ---------------------------------------------------------------- lockstep
     def _on_start(self, msg: Empty) -> None:
@@ -107,15 +151,26 @@ class PlantNode(ExplainedParameters, Node):
         self._start_timer.cancel()
         self._started = True
         self.get_logger().info("peers matched: starting the lockstep run")
-        self._publish_sample()
+        self._publish_tick()
 
-    def _publish_sample(self) -> None:
-        stamp = self.stamp_ns
+    def _publish_tick(self) -> None:
+        """Everything of the control instant t_k: clock, truth, this period's joint states, one odometry."""
+        tick_ns = self.base.time_ns
         if self.clock_pub is not None:
-            self.clock_pub.publish(Clock(clock=ns_to_stamp(stamp)))
-        meas = self.plant.measure()
-        self.odom_pub.publish(make_odometry(stamp, meas.pose, meas.twist_body))
-        self.disturbance_pub.publish(make_twist_stamped(stamp, meas.disturbance_body))
+            self.clock_pub.publish(Clock(clock=ns_to_stamp(tick_ns)))
+        self._publish_truth(tick_ns)
+        seen = self.base.observe()
+        for sample in seen.joint_samples:
+            self.joint_pub.publish(make_wheel_joint_state(sample.stamp_ns, self.wheel_joints, sample.wheel_positions,
+                                                          sample.wheel_velocities))
+        odometry = seen.odometry
+        self._awaited_stamp = odometry.stamp_ns
+        self.odom_pub.publish(make_odometry(odometry.stamp_ns, odometry.pose, odometry.twist_body))
+
+    def _publish_truth(self, stamp_ns: int) -> None:
+        truth = self.base.truth()
+        self.disturbance_pub.publish(make_twist_stamped(stamp_ns, truth.disturbance_body))
+        self.truth_pub.publish(make_odometry(stamp_ns, truth.pose, truth.twist_body))
 
     def _on_command(self, msg: JointState) -> None:
         parsed = valid_wheels(msg, self.wheel_joints, self.get_logger(), "wheel command")
@@ -126,29 +181,53 @@ class PlantNode(ExplainedParameters, Node):
             self._command = wheels
             self._command_received_ns = self.get_clock().now().nanoseconds
             return
-        if not self._started or stamp != self.stamp_ns:
+        if not self._started or self._awaited_stamp is None or stamp != self._awaited_stamp:
             return  # a stale or duplicate answer (transient-local history)
-        self.plant.step(wheels, self.sample_time_s)
-        self.k += 1
-        if self.k >= self.total_steps:
-            self.get_logger().info(f"run complete: {self.k} steps, t = {self.k * self.sample_time_s:.1f} s")
+        self._awaited_stamp = None
+        self.base.step(wheels)
+        if self.base.k >= self.total_steps:
+            self.get_logger().info(f"run complete: {self.base.k} steps, t = {self.base.k * self.sample_time_s:.1f} s")
             request_shutdown(self, 0)
             return
-        self._publish_sample()
+        self._publish_tick()
 
     # --------------------------------------------------------------- real time
     def _on_realtime_tick(self) -> None:
+        """One odometry period: advance with the newest command, queue the sample for its delivery time."""
         now = self.get_clock().now().nanoseconds
         timeout_ns = self.options.command_timeout_s * NS_PER_S
         if self._command_received_ns is None or now - self._command_received_ns > timeout_ns:
             self._command = np.zeros(4)
-        meas = self.plant.measure()
-        self.odom_pub.publish(make_odometry(now, meas.pose, meas.twist_body))
-        self.disturbance_pub.publish(make_twist_stamped(now, meas.disturbance_body))
-        self.plant.step(self._command, self.sample_time_s)
-        self.k += 1
-        if self.options.duration_s > 0.0 and self.k >= self.total_steps:
+        if self._samples_done == 0:
+            # The first sample (t = 0, the start pose) goes out at once.
+            for sample in self.base.sensor.deliver(0):
+                self._publish_sample(sample, now)
+        self.base.step_sample(self._command)
+        self._samples_done += 1
+        self._publish_truth(now)
+        for queued in self.base.sensor.drain():  # measured now; each waits for its own delay
+            self._outbox.append((now + (queued.delivery_ns - queued.stamp_ns), queued, now))
+        self._deliver_due()
+        if self.options.duration_s > 0.0 and self._samples_done >= self._total_samples:
             request_shutdown(self, 0)
+
+    def _deliver_due(self) -> None:
+        """Publish every queued sample whose delivery time has come; wake up for the next one."""
+        if self._delivery_timer is not None:
+            self.destroy_timer(self._delivery_timer)
+            self._delivery_timer = None
+        now = self.get_clock().now().nanoseconds
+        while self._outbox and self._outbox[0][0] <= now:
+            _, sample, stamp = self._outbox.pop(0)
+            self._publish_sample(sample, stamp)
+        if self._outbox:
+            wait_s = max(1e-4, (self._outbox[0][0] - now) / NS_PER_S)
+            self._delivery_timer = self.create_timer(wait_s, self._deliver_due)
+
+    def _publish_sample(self, sample: SensorSample, stamp_ns: int) -> None:
+        self.joint_pub.publish(make_wheel_joint_state(stamp_ns, self.wheel_joints, sample.wheel_positions,
+                                                      sample.wheel_velocities))
+        self.odom_pub.publish(make_odometry(stamp_ns, sample.pose, sample.twist_body))
 
 
 def main(args: list[str] | None = None) -> int:
