@@ -259,7 +259,8 @@ def test_console_scripts_and_launch_file_name_the_same_nodes_and_files():
     assert "f\"{name}.yaml\"" in (REPO / "launch" / "mwmr_sim.launch.py").read_text()
 
 
-@pytest.mark.parametrize("command", ["params", "experiment", "sim", "record", "replay", "report", "view"])
+@pytest.mark.parametrize("command", ["params", "experiment", "sim", "record", "replay", "report", "view", "identify",
+                                     "tune"])
 def test_every_command_explains_itself(command):
     result = mwmr(command, "--help", timeout=120)
     assert result.returncode == 0

@@ -17,6 +17,8 @@ COMMANDS = {
     "replay": ("mwmr_sim.tools.replay", "play an MCAP log back onto ROS 2 topics"),
     "report": ("mwmr_sim.tools.report", "metrics, CSV and figures from an MCAP log; re-run an observer offline"),
     "view": ("mwmr_sim.tools.view", "serve the running system or a log to Foxglove (WebSocket) for a live look"),
+    "identify": ("mwmr_sim.tools.identify", "calibrate a base from a log: wheel radius, L + l, wheel-drive dynamics"),
+    "tune": ("mwmr_sim.tools.tune", "tune observer gains (and MPC weights) with optuna; --fair: equal-budget comparison"),
 }
 
 USAGE = "usage: mwmr {" + ",".join(COMMANDS) + "} [options]   (mwmr COMMAND --help for details)\n\n" + "\n".join(
