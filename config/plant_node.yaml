@@ -16,9 +16,9 @@
     lockstep: true
     # simulated time before exiting; 0 = the scenario's (real-time mode: forever) [s]; [0, 1e6]; read-only
     duration_s: 0.0
-    # lockstep start condition: matched odom subscribers (observer + mpc [+ recorder]) [subscribers]; an integer
-    #   in [0, 100]; read-only
-    expected_odom_subscribers: 2
+    # lockstep start condition: matched odom subscribers (observer, mpc and reference [+ recorder])
+    #   [subscribers]; an integer in [0, 100]; read-only
+    expected_odom_subscribers: 3
     # lockstep: also wait for a message on /sim/start (mwmr sim sends it after discovery); read-only
     wait_for_start_signal: false
     # real-time mode: a command older than this is replaced by zero speeds [s]; [0.01, 60]

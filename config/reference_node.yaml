@@ -14,7 +14,7 @@
     sample_time_s: 0.1
     # points published after now (at least the MPC's Np) [samples]; an integer in [1, 1000]; read-only
     horizon_steps: 10
-    # publish on /clock ticks (simulation) instead of a timer; read-only
+    # publish for every new odometry stamp (simulation) instead of on a timer; read-only
     lockstep: false
     # real-time mode: the reference starts this long after the node [s]; [0, 1e6]; read-only
     start_delay_s: 0.0

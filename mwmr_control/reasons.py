@@ -50,6 +50,8 @@ SHUTDOWN = _add("shutdown", "the node is leaving (SIGINT, SIGTERM, shutdown, dea
                 "output", "warn")
 EXCEPTION = _add("exception", "an unexpected exception in a callback", "brake to zero, message dropped, node keeps "
                  "running", "error")
+REPEATED_SAMPLE = _add("repeated_sample", "no new odometry was delivered this period (a delay of T or more)",
+                       "the last command again (lockstep and batch runs)", "warn")
 ANOTHER_PUBLISHER = _add("another_publisher", "another node publishes on the wheel command topic", "warning in "
                          "diagnostics", "warn")
 RELOCALISED = _add("relocalised", "odometry jumped and then stayed consistent (e.g. a localisation correction)",
@@ -102,8 +104,17 @@ OBSERVER_FIRST_SAMPLE = _add("observer_first_sample", "first odometry: the obser
 OBSERVER_GAP = _add("observer_gap", "odometry gap longer than max_gap_s", "observer restarted", "warn")
 OBSERVER_CLOCK_BACK = _add("observer_clock_back", "the clock went backwards (a new simulation or a replay)",
                            "observer restarted at the new time", "warn")
-OBSERVER_RESET_DIVERGENCE = _add("observer_reset_divergence", "the observer's estimate became non-finite or "
-                                 "implausible", "observer restarted, no estimate this sample", "error")
+OBSERVER_RESET_DIVERGENCE = _add("observer_reset_divergence", "the observer's state or estimate became "
+                                 "non-finite or implausible", "observer restarted from the measured pose", "error")
+OBSERVER_RESET_JUMP = _add("observer_reset_jump", "the observer's innovation exceeded reset_jump_m / reset_jump_rad "
+                           "(a pose jump, a large initial error)", "z_hat re-anchored on the measurement, the "
+                           "estimate kept", "warn")
+ESTIMATE_CAPPED = _add("estimate_capped", "an estimate axis beyond what the wheels can compensate "
+                       "(estimate_limit_wheel_speed_rad_s) or estimate_limit", "clipped to the limit", "warn")
+OBSERVER_GAIN_LIMITED = _add("observer_gain_limited", "the correction gain L(s)/s reached max_loop_gain / T",
+                             "scaled down, adaptation frozen while it lasts", "warn")
+OBSERVER_INPUT_REJECTED = _add("observer_input_rejected", "the observer was handed a non-finite pose or wheel "
+                               "speeds, or dt <= 0", "sample skipped", "error")
 
 
 def level_of(code: str) -> str:

@@ -30,10 +30,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mwmr_control import reasons as R
 from mwmr_control.encoders import EncoderHistory
-from mwmr_control.frames import NS_PER_S
+from mwmr_control.frames import NS_PER_S, yaw_to_quaternion
+from mwmr_control.input_gate import GateConfig, InputGate, OdometrySample
 from mwmr_control.observers import make_observer
-from mwmr_control.tracker import TrackingController
+from mwmr_control.stepping import ObserverStepper
+from mwmr_control.tracker import TrackerOutput, TrackingController
 from mwmr_control.validation import require_choice
 from mwmr_sim.scenario import Scenario
 from mwmr_sim.simulated_base import SimulatedBase
@@ -104,6 +107,17 @@ class RunLog:
     tracker_reasons: dict[str, int] = field(default_factory=dict)
 
 
+#: Reason of a period in which no new odometry was delivered (delay >= T): the last command is repeated.
+REPEATED_SAMPLE = "repeated_sample"
+
+
+def odometry_sample_of(sample) -> OdometrySample:
+    """A simulated measurement as the input gate sees an Odometry message (frames odom / base_link)."""
+    qx, qy, qz, qw = yaw_to_quaternion(float(sample.pose[2]))
+    return OdometrySample(sample.stamp_ns, "odom", "base_link", float(sample.pose[0]), float(sample.pose[1]),
+                          qx, qy, qz, qw)
+
+
 def build_tracker(scenario: Scenario) -> TrackingController:
     """The tracking controller a scenario describes."""
     return TrackingController(scenario.mpc, scenario.robot, scenario.limits)
@@ -131,6 +145,8 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
     use_encoders = scenario.loop.observer_wheel_input == "encoders"
     encoders = EncoderHistory()
     tracker = build_tracker(scenario)
+    gate = InputGate(GateConfig(), scenario.robot, scenario.limits)
+    stepper = ObserverStepper()
     base = SimulatedBase.from_scenario(scenario)
     np_ = scenario.mpc.prediction_horizon
     log = {key: np.zeros((n, width)) for key, width in
@@ -151,22 +167,42 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
         truth = base.truth()
         tick = time.perf_counter()
         wheel_input = applied
-        if sample.stamp_ns != previous_stamp:
-            if use_encoders:
-                for joint in seen.joint_samples:
-                    encoders.add(joint.stamp_ns, joint.wheel_positions)
-                if previous_stamp is not None:
-                    measured = encoders.mean_speeds(previous_stamp, sample.stamp_ns)
-                    wheel_input = applied if measured is None else measured
-            dt = t_s if previous_stamp is None else (sample.stamp_ns - previous_stamp) / NS_PER_S
-            estimate = observer.update(sample.pose, wheel_input, dt)
-            if observer.last_event is not None:
-                events.append((k * t_s, observer.last_event))
-            previous_stamp = sample.stamp_ns
+        reason = None  # set when this period brakes or repeats instead of tracking
+        if sample.stamp_ns == previous_stamp:
+            reason = REPEATED_SAMPLE  # nothing new delivered: the last command again, as mpc_node does
+        else:
+            # The same gate as the nodes: a refused pose brakes (a jump that stays is a new track).
+            verdict = gate.judge_odometry(odometry_sample_of(sample), None)
+            if not verdict.accepted:
+                reason = verdict.reason
+            else:
+                if verdict.reason == R.RELOCALISED:
+                    observer.reset()
+                    stepper.reset()
+                    events.append((k * t_s, R.RELOCALISED))
+                if use_encoders:
+                    for joint in seen.joint_samples:
+                        encoders.add(joint.stamp_ns, joint.wheel_positions)
+                    if previous_stamp is not None:
+                        measured = encoders.mean_speeds(previous_stamp, sample.stamp_ns)
+                        wheel_input = applied if measured is None else measured
+                decision = stepper.step(sample.stamp_ns)
+                # A (re)start takes the sample as z_hat(0) (or keeps a preset one): dt is then T.
+                estimate = observer.update(sample.pose, wheel_input, t_s if decision.restart else decision.dt_s)
+                if observer.last_event is not None:
+                    events.append((k * t_s, observer.last_event))
+                previous_stamp = sample.stamp_ns
         on_tick = sample.stamp_ns == base.time_ns
         # k T and stamp / 1e9 differ by ~1e-14 s; the paper's loop keeps k T.
         horizon = scenario.reference.horizon(k * t_s if on_tick else sample.time_s, np_, t_s)
-        out = tracker.step(sample.pose, horizon, None if observer_name == "none" else estimate)
+        usable = observer_name != "none" and gate.judge_estimate_value(estimate).accepted
+        if reason == REPEATED_SAMPLE:
+            out = TrackerOutput(tracker.last_command.copy(), REPEATED_SAMPLE, tracker.nominal_wheel_speeds.copy(),
+                                np.zeros(4), usable, None)
+        elif reason is not None:
+            out = tracker.brake(t_s, reason)
+        else:
+            out = tracker.step(sample.pose, horizon, estimate if usable else None)
         step_times[k] = time.perf_counter() - tick
         command = out.wheel_command
         if not np.all(np.isfinite(command)):
@@ -185,9 +221,8 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
         stamps[k] = sample.time_s
         fresh[k] = seen.fresh
         compensated[k] = out.compensated
-        reason = getattr(out, "reason", None)
-        if reason is not None and reason != "ok":
-            reasons[reason] = reasons.get(reason, 0) + 1
+        if out.reason != R.OK:
+            reasons[out.reason] = reasons.get(out.reason, 0) + 1
         if out.mpc is not None:
             log["torque"][k] = out.mpc.torque
             log["torque_rate"][k] = out.mpc.torque_rate
@@ -209,7 +244,8 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
         fresh_odometry=fresh,
         compensated=compensated,
         non_finite_commands=non_finite,
-        observer_resets=observer.resets,
+        # The observer's own re-anchors and restarts, and the restarts a relocalised pose caused.
+        observer_resets=observer.resets + sum(1 for _, e in events if e == R.RELOCALISED),
         estimate_rejections=observer.estimate_rejections,
         gain_limitations=observer.gain_limitations,
         observer_events=events,

@@ -181,12 +181,15 @@ def test_large_initial_error_closed_loop_recovers_and_reports(controller, nomina
 
 @pytest.mark.parametrize("controller", ["avpsmo", "atsmdo"])
 def test_one_metre_pose_jump_closed_loop_recovers_and_reports(controller, nominal_runs):
-    """The base is kicked 1 m sideways at 40 s: one reported reset, bounded estimate, tracking back within 20 s."""
+    """The base is kicked 1 m sideways at 40 s: the input gate refuses the jumped pose for two samples (the
+    wheels brake), accepts it as a new track at the third and the observer restarts there: one reported reset,
+    bounded estimate, tracking back within 20 s."""
     scenario = load_scenario("s_shape", 15, {"duration_s": 80.0,
                                              "plant": {"pose_jump": [0.0, 1.0, 0.0], "pose_jump_time_s": 40.0}})
     log = run_closed_loop(scenario, controller)
     m = run_metrics(log, scenario)
-    assert m["observer_resets"] == 1 and m["observer_events"][EVENT_RESET_JUMP]["first_s"] == pytest.approx(40.0)
+    assert m["observer_resets"] == 1 and m["observer_events"]["relocalised"]["first_s"] == pytest.approx(40.2)
+    assert m["tracker_reasons"]["odom_jump"] == 2
     assert m["non_finite_commands"] == 0 and m["constraint_violations"] == 0
     assert np.all(np.abs(log.estimate) <= CAP + 1e-12)
     error = _position_error(log)

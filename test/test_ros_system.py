@@ -231,3 +231,23 @@ def test_replay_command_remaps_filters_and_cuts(sim_run, probe_factory, tmp_path
     # 100 samples (a message can be logged one clock tick late, so allow a few either way).
     assert stamps == sorted(stamps) and len(stamps) == len(set(stamps))
     assert 90 <= len(stamps) <= 102 and max(stamps) - min(stamps) <= int(10.2 * 10**9)
+
+
+def test_realistic_lockstep_sim_equals_the_batch_runner(tmp_path):
+    """50 Hz odometry with 50 ms delay and jitter, noise, drives, slip: the four nodes answer the same
+    delayed samples the batch runner hands its controller, and command the same wheel speeds."""
+    from mwmr_sim.log_decode import decode_series, make_decoder
+    from mwmr_sim.mcap_io import open_log
+
+    duration = 6.0
+    result = mwmr("sim", "--scenario", "realistic", "--run-index", "15", "--duration", str(duration), "--out",
+                  str(tmp_path), "--domain-id", str(next_domain_id()), "--quiet", "--no-plots", timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    contents = open_log(tmp_path / "run.mcap")
+    decode = make_decoder(contents)
+    commands = decode_series(contents, decode, "/wheel_commands", lambda m: list(m.velocity), 4)
+    batch = run_closed_loop(load_scenario("realistic", 15, {"duration_s": duration}), "avpsmo")
+    stamps = np.round(batch.measurement_time_s * 1e9).astype(np.int64)
+    steps = len(stamps)
+    assert np.array_equal(commands.stamps[:steps], stamps)  # the same delayed samples, answered in order
+    np.testing.assert_allclose(commands.values[:steps], batch.wheel_command, atol=1e-6)

@@ -265,3 +265,9 @@ def test_every_reason_has_meaning_action_and_level():
         assert info.meaning and info.action and info.level in ("ok", "warn", "error")
     table = R.markdown_table()
     assert table.count("\n") == len(R.REASONS) + 1
+
+
+def test_every_observer_event_is_a_reason_code():
+    from mwmr_control.observers import OBSERVER_EVENTS
+
+    assert set(OBSERVER_EVENTS) <= set(R.REASONS)

@@ -270,6 +270,11 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         verdict = self.gate.judge_odometry(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
         if self.lockstep:
+            if verdict.reason == "odom_frozen" and self._last_sent is not None and \
+                    sample.stamp_ns == self._last_sent[1] and self._active:
+                # Nothing new was delivered this period: the plant waits for an answer to the same sample.
+                self._publish_command(self.tracker.last_command, sample.stamp_ns)
+                return
             self._lockstep_put("odom", sample.stamp_ns, verdict.value if verdict.accepted else _REJECTED,
                                verdict.reason)
             return
@@ -352,16 +357,15 @@ class MpcNode(ExplainedParameters, LifecycleNode):
     def _elapsed_s(self, stamp_ns: int) -> float:
         """Time since the last command, for the acceleration limit [s].
 
-        Lockstep: the stamp difference (exactly T). Real time: the steady time
-        since it was sent, and not more than the stamp difference, so a checker
-        reading either clock sees the limit kept.
+        Lockstep: T (the simulated base applies each command over one control
+        period, whatever the odometry stamps' jitter), as the batch runner does.
+        Real time: the steady time since it was sent, and not more than the
+        stamp difference, so a checker reading either clock sees the limit kept.
         """
-        if self._last_sent is None:
+        if self._last_sent is None or self.lockstep:
             return self.sample_time_s
         sent_at, last_stamp = self._last_sent
         by_stamp = (stamp_ns - last_stamp) / NS_PER_S
-        if self.lockstep:
-            return by_stamp if by_stamp > 0 else self.sample_time_s
         return max(0.0, min(time.monotonic() - sent_at, by_stamp))
 
     def _control(self, stamp_ns: int, pose: np.ndarray, estimate: np.ndarray | None,

@@ -158,6 +158,10 @@ class ObserverNode(ExplainedParameters, Node):
         self._last_stamp = stamp
         if reason != R.OK:
             self.diagnostics.count(reason)
+        event = self.observer.last_event
+        if event is not None:  # what the law did by itself: a re-anchor, a capped estimate...
+            self.diagnostics.count(event)
+            self.diagnostics.set("events", event, f"observer event: {event}")
         if estimate is None:
             self.get_logger().error("observer estimate non-finite or implausible: restarting it",
                                     throttle_duration_sec=2.0)
@@ -166,9 +170,10 @@ class ObserverNode(ExplainedParameters, Node):
         if reason in (R.OBSERVER_GAP, R.OBSERVER_CLOCK_BACK):
             self.get_logger().warn(f"{reason}: observer restarted")
         self.estimate_pub.publish(make_twist_stamped(stamp, estimate, self.options.base_frame))
+        counters = self.observer.counters()
         self.diagnostics.set("estimate", R.OK, f"{self.name_} estimating", stamp_ns=stamp,
                              estimate=estimate.tolist(), sliding_variable=self.observer.sliding_variable.tolist(),
-                             resets=getattr(self.observer, "resets", 0),
+                             **{k: v for k, v in counters.items() if v is not None},
                              **{k: v for k, v in self.observer.gains().items()})
 
 

@@ -108,7 +108,8 @@ class ReferenceNodeOptions:
                                  lower=1e-3, upper=10.0, read_only=True)
     horizon_steps: int = param(10, "points published after now (at least the MPC's Np)", "samples", lower=1,
                                upper=1000, read_only=True)
-    lockstep: bool = param(False, "publish on /clock ticks (simulation) instead of a timer", read_only=True)
+    lockstep: bool = param(False, "publish for every new odometry stamp (simulation) instead of on a timer",
+                           read_only=True)
     start_delay_s: float = param(0.0, "real-time mode: the reference starts this long after the node", "s",
                                  lower=0.0, upper=1e6, read_only=True)
     frame_id: str = param("odom", "frame of the reference poses", read_only=True)

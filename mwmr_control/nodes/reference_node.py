@@ -7,16 +7,16 @@ the virtual reference robot now, twist in its own ``base_link``).
 
 The trajectory comes from a scenario file (``scenario``: a name such as
 ``rectangle`` or a YAML path) or, with ``csv_path``, from timed poses
-``t,x,y,phi``. Lockstep mode publishes for every new ``/clock`` time that is
-a multiple of T; real-time mode on a timer, with ``t = 0`` at start-up plus
-``start_delay_s``.
+``t,x,y,phi``. Lockstep mode publishes the horizon from every new odometry
+stamp (so the controller's three inputs share a stamp even when the
+odometry is delayed); real-time mode on a timer, with ``t = 0`` at start-up
+plus ``start_delay_s``.
 """
 
 from __future__ import annotations
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from mwmr_control.model import world_to_body
@@ -53,7 +53,7 @@ class ReferenceNode(ExplainedParameters, Node):
         self._step_ns = int(round(self.sample_time_s * NS_PER_S))
         self._last_published: int | None = None
         if self.lockstep:
-            self.create_subscription(Clock, "/clock", self._on_clock, contract_qos(True))
+            self.create_subscription(Odometry, "odom", self._on_odom, contract_qos(True))
         else:
             self._start_ns = self.get_clock().now().nanoseconds + int(self.options.start_delay_s * NS_PER_S)
             self.create_timer(self.sample_time_s, self._on_timer)
@@ -69,11 +69,17 @@ class ReferenceNode(ExplainedParameters, Node):
                               f"{sample_time_s}")
         return reference
 
-    def _on_clock(self, msg: Clock) -> None:
-        now_ns = stamp_to_ns(msg.clock)
-        if now_ns % self._step_ns != 0 or (self._last_published is not None and now_ns <= self._last_published):
+    def _on_odom(self, msg: Odometry) -> None:
+        """Lockstep: the horizon from each new odometry stamp (the sample the controller answers).
+
+        With a delayed or faster-than-T odometry the sample's stamp is its
+        measurement time, not the clock tick; the batch runner evaluates the
+        reference there too, so both give the same trajectory.
+        """
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if self._last_published is not None and stamp_ns <= self._last_published:
             return
-        self.publish_at(now_ns, now_ns / NS_PER_S)
+        self.publish_at(stamp_ns, stamp_ns / NS_PER_S)
 
     def _on_timer(self) -> None:
         now_ns = self.get_clock().now().nanoseconds

@@ -32,8 +32,9 @@ class PlantNodeOptions:
                            read_only=True)
     duration_s: float = param(0.0, "simulated time before exiting; 0 = the scenario's (real-time mode: forever)", "s",
                               lower=0.0, upper=1e6, read_only=True)
-    expected_odom_subscribers: int = param(2, "lockstep start condition: matched odom subscribers (observer + mpc "
-                                           "[+ recorder])", "subscribers", lower=0, upper=100, read_only=True)
+    expected_odom_subscribers: int = param(3, "lockstep start condition: matched odom subscribers (observer, mpc "
+                                           "and reference [+ recorder])", "subscribers", lower=0, upper=100,
+                                           read_only=True)
     wait_for_start_signal: bool = param(False, "lockstep: also wait for a message on /sim/start (mwmr sim sends it "
                                         "after discovery)", read_only=True)
     command_timeout_s: float = param(0.5, "real-time mode: a command older than this is replaced by zero speeds", "s",

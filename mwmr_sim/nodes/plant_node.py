@@ -199,9 +199,11 @@ class PlantNode(ExplainedParameters, Node):
         if self._command_received_ns is None or now - self._command_received_ns > timeout_ns:
             self._command = np.zeros(4)
         if self._samples_done == 0:
-            # The first sample (t = 0, the start pose) goes out at once.
+            # The first sample (t = 0, the start pose) goes out at once, stamped one period ago: the
+            # sample measured after this tick's step carries `now`, and stamps must increase.
+            period_ns = int(round(self.sample_time_s / self.base.samples_per_period * NS_PER_S))
             for sample in self.base.sensor.deliver(0):
-                self._publish_sample(sample, now)
+                self._publish_sample(sample, now - period_ns)
         self.base.step_sample(self._command)
         self._samples_done += 1
         self._publish_truth(now)

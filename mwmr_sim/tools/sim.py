@@ -38,11 +38,10 @@ NODES = {
 
 #: (topic, publishing node, subscribing nodes) that must be discovered before the first step.
 LOOP = [
-    ("/odom", "plant_node", ("observer_node", "mpc_node")),
+    ("/odom", "plant_node", ("observer_node", "mpc_node", "reference_node")),
     ("/wheel_commands", "mpc_node", ("plant_node", "observer_node")),
     ("/reference/trajectory", "reference_node", ("mpc_node",)),
     ("/disturbance_estimate", "observer_node", ("mpc_node",)),
-    ("/clock", "plant_node", ("reference_node",)),
 ]
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
 DISCOVERY_TIMEOUT_S = 60.0
@@ -59,7 +58,7 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
     observer_block = config_parameters(scenario.observers[observer])
     return {
         "plant_node": {"scenario": str(scenario_path), "run_index": scenario.run_index, "lockstep": lockstep,
-                       "duration_s": float(duration_s), "expected_odom_subscribers": 3 if recording else 2,
+                       "duration_s": float(duration_s), "expected_odom_subscribers": 4 if recording else 3,
                        "plant": config_parameters(scenario.plant)},
         "reference_node": {**common, "scenario": str(scenario_path), "sample_time_s": scenario.sample_time_s,
                            "lockstep": lockstep, "horizon_steps": max(10, scenario.mpc.prediction_horizon)},
