@@ -17,12 +17,14 @@ from mcap_ros2.decoder import DecoderFactory
 
 from mwmr_control.frames import quaternion_to_yaw, stamp_ns
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS, body_to_world
+from mwmr_control.reference import ReferenceTrajectory
 from mwmr_sim.batch import RunLog
 from mwmr_sim.mcap_io import LogContents
 
 
 
 STEP_STATUS_TOPIC = "/mpc/status"
+GROUND_TRUTH_TOPIC = "/sim/ground_truth"
 
 
 def make_decoder(contents: LogContents) -> Callable[[str, bytes], Any]:
@@ -112,8 +114,20 @@ def step_status(contents: LogContents, decode: Callable) -> dict[int, dict[str, 
 
 
 def run_log_from_contents(contents: LogContents, controller: str, scenario_name: str, run_index: int,
-                          wheel_joints: tuple[str, ...] = DEFAULT_WHEEL_JOINTS) -> RunLog:
+                          wheel_joints: tuple[str, ...] = DEFAULT_WHEEL_JOINTS,
+                          reference: ReferenceTrajectory | None = None,
+                          sample_time_s: float | None = None) -> RunLog:
     """Reassemble a :class:`RunLog` from a log of the four-node system.
+
+    The samples are the simulation's control ticks when the log has
+    ``/sim/ground_truth`` (the true pose at each tick, as the batch runner
+    logs it; the controller's odometry may be delayed and noisy), else the
+    odometry stamps (a real base). Commands, estimates and torques are
+    matched to them exactly when their stamps are equal, otherwise as of the
+    newest earlier message. With ``reference`` and ``sample_time_s`` (a
+    lockstep simulation whose scenario is known) the reference is evaluated
+    at the ticks exactly as the batch runner does; otherwise it is the logged
+    ``/reference/odom``.
 
     Raises
     ------
@@ -121,20 +135,19 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         When the log has no odometry or no wheel commands.
     """
     decode = make_decoder(contents)
-    odom = decode_series(contents, decode, "/odom", lambda m: [m.pose.pose.position.x, m.pose.pose.position.y,
-                                                               yaw(m.pose.pose.orientation)], 3)
+    pose_of = lambda m: [m.pose.pose.position.x, m.pose.pose.position.y, yaw(m.pose.pose.orientation)]  # noqa: E731
+    odom = decode_series(contents, decode, "/odom", pose_of, 3)
     if len(odom.stamps) == 0:
         raise ValueError("the log has no /odom messages")
-    stamps = odom.stamps
+    truth = decode_series(contents, decode, GROUND_TRUTH_TOPIC, pose_of, 3)
+    rows = truth if len(truth.stamps) else odom
     commands = decode_series(contents, decode, "/wheel_commands", _wheels(wheel_joints, "velocity"), 4)
     if len(commands.stamps) == 0:
         raise ValueError("the log has no /wheel_commands messages")
+    stamps = rows.stamps
     exact = commands.at(stamps, exact=True) is not None
-    if exact:
-        keep = np.ones(len(stamps), dtype=bool)
-    else:
-        keep = stamps >= commands.stamps.min()
-        stamps = stamps[keep]
+    keep = np.ones(len(stamps), dtype=bool) if exact else stamps >= commands.stamps.min()
+    stamps = stamps[keep]
     n = len(stamps)
 
     def series(topic: str, extract: Callable, width: int) -> np.ndarray:
@@ -150,36 +163,63 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         v = body_to_world(phi, np.array([t.linear.x, t.linear.y, t.angular.z]))
         return [p.x, p.y, phi, *v.tolist()]
 
-    reference = series("/reference/odom", reference_state, 6)
-    disturbance = series("/sim/disturbance", lambda m: [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z], 3)
-    estimate = series("/disturbance_estimate", lambda m: [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z], 3)
-    torque = series("/mpc/torque", _wheels(wheel_joints, "effort"), 4)
-    torque_rate = np.diff(np.vstack([np.zeros((1, 4)), torque]), axis=0)
-    solve = np.zeros(n)
-    step = np.zeros(n)
-    solved = np.ones(n, dtype=bool)
-    steps = step_status(contents, decode)
-    for i, s in enumerate(stamps):
-        values = steps.get(int(s))
-        if values:
-            solve[i] = float(values["solve_time_ms"]) * 1e-3
-            step[i] = float(values.get("step_time_ms", 0.0)) * 1e-3
-            solved[i] = values.get("reason") != "solver_failed" and \
-                not values.get("solver_status", "").startswith("fallback")
     t0 = stamps[0]
+    times = (stamps - t0) / 1e9
+    on_grid = sample_time_s is not None and t0 == 0 and np.allclose(times, sample_time_s * np.arange(n), atol=1e-9)
+    if reference is not None and on_grid:
+        reference_rows = reference.horizon(0.0, n - 1, sample_time_s)  # the batch runner's own call
+    else:
+        reference_rows = series("/reference/odom", reference_state, 6)
+    twist = lambda m: [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z]  # noqa: E731
+    torque = series("/mpc/torque", _wheels(wheel_joints, "effort"), 4)
+    wheel_command = commands.at(stamps, exact)
+    steps = step_status(contents, decode)
+    solve, step, solved, compensated, reasons = _step_figures(steps, commands, stamps, exact)
     return RunLog(
         controller=controller,
         scenario=scenario_name,
         run_index=run_index,
-        time_s=(stamps - t0) / 1e9,
-        pose=odom.values[keep],
-        reference=reference,
-        wheel_command=commands.at(stamps, exact),
-        disturbance=disturbance,
-        estimate=estimate,
+        time_s=times,
+        pose=rows.values[keep],
+        reference=reference_rows,
+        wheel_command=wheel_command,
+        disturbance=series("/sim/disturbance", twist, 3),
+        estimate=series("/disturbance_estimate", twist, 3),
         torque=torque,
-        torque_rate=torque_rate,
+        torque_rate=np.diff(np.vstack([np.zeros((1, 4)), torque]), axis=0),
         solve_time_s=solve,
         step_time_s=step,
         solved=solved,
+        measured_pose=odom.at(stamps, exact=False) if rows is truth else None,
+        compensated=compensated,
+        non_finite_commands=int(np.count_nonzero(~np.isfinite(wheel_command).all(axis=1))),
+        tracker_reasons=reasons,
     )
+
+
+def _step_figures(steps: dict[int, dict[str, str]], commands: TopicSeries, stamps: np.ndarray,
+                  exact: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, int]]:
+    """Solve and step times, solved and compensated flags, reason counts at each row, from ``/mpc/status``.
+
+    A row's status is the one of the command that answers it (same stamp, or
+    the newest earlier command).
+    """
+    n = len(stamps)
+    solve, step = np.zeros(n), np.zeros(n)
+    solved, compensated = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
+    reasons: dict[str, int] = {}
+    order = np.sort(commands.stamps)
+    index = np.searchsorted(order, stamps, side="right") - 1
+    for i, s in enumerate(stamps):
+        key = int(s) if exact else (int(order[index[i]]) if index[i] >= 0 else None)
+        values = steps.get(key) if key is not None else None
+        if not values:
+            continue
+        solve[i] = float(values["solve_time_ms"]) * 1e-3
+        step[i] = float(values.get("step_time_ms", 0.0)) * 1e-3
+        reason = values.get("reason", "ok")
+        solved[i] = reason != "solver_failed" and not values.get("solver_status", "").startswith("fallback")
+        compensated[i] = values.get("compensation") == "on"
+        if reason != "ok":
+            reasons[reason] = reasons.get(reason, 0) + 1
+    return solve, step, solved, compensated, reasons

@@ -20,6 +20,8 @@ DURATION = 42.0  # past the first corner of the rectangle (t = 40 s)
 STEPS = int(DURATION / 0.1)
 TOPICS = {
     "/odom": "nav_msgs/msg/Odometry",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/sim/ground_truth": "nav_msgs/msg/Odometry",
     "/wheel_commands": "sensor_msgs/msg/JointState",
     "/reference/trajectory": "trajectory_msgs/msg/MultiDOFJointTrajectory",
     "/reference/odom": "nav_msgs/msg/Odometry",
@@ -91,9 +93,11 @@ def test_log_reads_with_mcap_ros2_support(sim_run):
                 assert message.publish_time == stamp
                 odom_stamps.append(stamp)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-    for topic in ("/odom", "/wheel_commands", "/reference/odom", "/disturbance_estimate", "/sim/disturbance",
-                  "/mpc/torque", "/mpc/status", "/clock", "/reference/trajectory"):
+    for topic in ("/odom", "/reference/odom", "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth",
+                  "/mpc/torque", "/mpc/status", "/clock", "/reference/trajectory", "/joint_states"):
         assert counts[topic] == STEPS, topic
+    # One answer per step, plus the zero the controller puts on the wire when it leaves (if recorded in time).
+    assert counts["/wheel_commands"] in (STEPS, STEPS + 1)
     assert counts["/diagnostics"] >= 2  # the 1 Hz summaries of mpc and observer (wall-clock rate)
     assert odom_stamps == [k * 100_000_000 for k in range(STEPS)]
     assert metadata["mwmr_run"]["controller"] == "avpsmo"
@@ -233,20 +237,35 @@ def test_replay_command_remaps_filters_and_cuts(sim_run, probe_factory, tmp_path
     assert 90 <= len(stamps) <= 102 and max(stamps) - min(stamps) <= int(10.2 * 10**9)
 
 
-def test_realistic_lockstep_sim_equals_the_batch_runner(tmp_path):
+@pytest.mark.parametrize("wheel_input", ["command", "encoders"])
+def test_realistic_lockstep_sim_equals_the_batch_runner(tmp_path, wheel_input):
     """50 Hz odometry with 50 ms delay and jitter, noise, drives, slip: the four nodes answer the same
-    delayed samples the batch runner hands its controller, and command the same wheel speeds."""
+    delayed samples the batch runner hands its controller, and command the same wheel speeds; the observer
+    integrates the commands or the encoders of joint_states; the report's metrics are the batch's."""
+    import yaml
+
+    from mwmr_control.share import resolve_scenario_path
     from mwmr_sim.log_decode import decode_series, make_decoder
     from mwmr_sim.mcap_io import open_log
+    from mwmr_sim.metrics import run_metrics
 
+    source = yaml.safe_load(resolve_scenario_path("realistic").read_text())
+    source.setdefault("loop", {})["observer_wheel_input"] = wheel_input
+    scenario_file = tmp_path / "realistic_variant.yaml"
+    scenario_file.write_text(yaml.safe_dump(source))
     duration = 6.0
-    result = mwmr("sim", "--scenario", "realistic", "--run-index", "15", "--duration", str(duration), "--out",
-                  str(tmp_path), "--domain-id", str(next_domain_id()), "--quiet", "--no-plots", timeout=300)
+    result = mwmr("sim", "--scenario", str(scenario_file), "--run-index", "15", "--duration", str(duration), "--out",
+                  str(tmp_path / "out"), "--domain-id", str(next_domain_id()), "--quiet", "--no-plots", timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
-    contents = open_log(tmp_path / "run.mcap")
+    contents = open_log(tmp_path / "out" / "run.mcap")
     decode = make_decoder(contents)
     commands = decode_series(contents, decode, "/wheel_commands", lambda m: list(m.velocity), 4)
-    batch = run_closed_loop(load_scenario("realistic", 15, {"duration_s": duration}), "avpsmo")
+    scenario = load_scenario(scenario_file, 15, {"duration_s": duration})
+    batch = run_closed_loop(scenario, "avpsmo")
+    report = json.loads((tmp_path / "out" / "metrics.json").read_text())["per_run"][0]
+    expected = run_metrics(batch, scenario)
+    np.testing.assert_allclose(report["iae"], expected["iae"], rtol=1e-9)
+    np.testing.assert_allclose(report["iae_disturbance"], expected["iae_disturbance"], rtol=1e-9)
     stamps = np.round(batch.measurement_time_s * 1e9).astype(np.int64)
     steps = len(stamps)
     assert np.array_equal(commands.stamps[:steps], stamps)  # the same delayed samples, answered in order

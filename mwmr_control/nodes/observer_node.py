@@ -19,6 +19,7 @@ run does not depend on message arrival order.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -30,6 +31,7 @@ from sensor_msgs.msg import JointState
 
 from mwmr_control import reasons as R
 from mwmr_control.compensation import WheelLimits
+from mwmr_control.encoders import EncoderHistory
 from mwmr_control.input_gate import GateConfig, InputGate
 from mwmr_control.model import MecanumParams
 from mwmr_control.nodes.conversions import contract_qos, make_twist_stamped, odometry_sample, wheel_sample
@@ -39,6 +41,10 @@ from mwmr_control.nodes.params import ExplainedParameters, declare_schema, insta
 from mwmr_control.nodes.runtime import run_node
 from mwmr_control.observers import OBSERVERS, make_observer
 from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
+
+
+#: Queue depth of the joint_states subscription (a driver publishes several per odometry sample).
+JOINT_STATES_DEPTH = 500
 
 
 class ObserverNode(ExplainedParameters, Node):
@@ -58,7 +64,10 @@ class ObserverNode(ExplainedParameters, Node):
         overridable = QoSOverridingOptions.with_default_policies()
         self.create_subscription(Odometry, "odom", self._on_odom, qos, qos_overriding_options=overridable)
         wheel_topic = "wheel_commands" if o.wheel_input == "commands" else "joint_states"
-        self.create_subscription(JointState, wheel_topic, self._on_wheels, qos, qos_overriding_options=overridable)
+        # joint_states come several per odometry sample (50 Hz and more): a deep queue loses none under load.
+        wheel_qos = qos if o.wheel_input == "commands" else contract_qos(self.lockstep, JOINT_STATES_DEPTH)
+        self.create_subscription(JointState, wheel_topic, self._on_wheels, wheel_qos,
+                                 qos_overriding_options=overridable)
         self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos,
                                                   qos_overriding_options=overridable)
         self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s)
@@ -78,6 +87,7 @@ class ObserverNode(ExplainedParameters, Node):
         self.runner = ObserverRunner(self.observer, ObserverStepper(self.sections[StepperConfig].build()), self.gate)
         self._wheels: np.ndarray | None = None
         self._wheels_received: float | None = None
+        self._encoders = EncoderHistory()  # wheel_input joint_states: positions by stamp
         self._commands: dict[int, np.ndarray] = {}  # lockstep: command by stamp
         self._pending: dict[int, np.ndarray] = {}  # lockstep: odometry waiting for its input command
         self._last_stamp: int | None = None
@@ -113,6 +123,13 @@ class ObserverNode(ExplainedParameters, Node):
             self.diagnostics.set("inputs", verdict.reason, f"wheel speeds rejected: {verdict.reason}")
             return
         self._wheels, self._wheels_received = verdict.value, time.monotonic()
+        if self.options.wheel_input == "joint_states":
+            if len(sample.position) == len(sample.names) and all(map(math.isfinite, sample.position)):
+                index = {n: i for i, n in enumerate(sample.names)}
+                self._encoders.add(sample.stamp_ns, [sample.position[index[n]] for n in self.wheel_joints])
+            if self.lockstep:
+                self._drain()
+            return
         if self.lockstep:
             self._commands[sample.stamp_ns] = verdict.value
             self._drain()
@@ -135,14 +152,35 @@ class ObserverNode(ExplainedParameters, Node):
             self._restart(R.WHEELS_STALE)  # integrating with stale wheel speeds would invent a disturbance
             self.diagnostics.set("estimate", R.WHEELS_STALE, "no estimate: wheel speeds missing or stale")
             return
-        self._process(sample.stamp_ns, verdict.value, self._wheels)
+        self._process(sample.stamp_ns, verdict.value, self._measured_wheels(sample.stamp_ns, self._wheels))
+
+    def _measured_wheels(self, stamp: int, fallback: np.ndarray | None) -> np.ndarray | None:
+        """The wheel speeds applied since the previous sample: the commands, or the encoders' mean speeds.
+
+        With ``joint_states`` the mean speed between the two odometry stamps
+        from the encoder positions (interpolated between joint states); the
+        newest measured velocities when the positions do not cover the interval.
+        """
+        if self.options.wheel_input != "joint_states" or self._last_stamp is None:
+            return fallback
+        measured = self._encoders.mean_speeds(self._last_stamp, stamp)
+        return measured if measured is not None else fallback
 
     def _drain(self) -> None:
-        """Lockstep: process buffered odometry in stamp order once its input command is known."""
+        """Lockstep: process buffered odometry in stamp order once its wheel input is known.
+
+        Commands: the one stamped like the previous odometry (applied since
+        then). joint_states: encoder positions covering the interval up to this
+        odometry's stamp.
+        """
         while self._pending:
             stamp = min(self._pending)
             if self._last_stamp is None:
                 wheels = np.zeros(4)
+            elif self.options.wheel_input == "joint_states":
+                wheels = self._measured_wheels(stamp, None)
+                if wheels is None:
+                    return
             elif self._last_stamp in self._commands:
                 wheels = self._commands[self._last_stamp]
             else:

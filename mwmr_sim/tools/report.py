@@ -94,7 +94,10 @@ def make_report(path: Path, out: Path, scenario_name: str | None = None, rerun: 
     contents = open_log(path)
     scenario, controller, run_index = scenario_of(contents, scenario_name)
     try:
-        log = run_log_from_contents(contents, controller, scenario.name, run_index)
+        lockstep = contents.metadata.get("mwmr_run", {}).get("mode") == "lockstep"
+        log = run_log_from_contents(contents, controller, scenario.name, run_index,
+                                    reference=scenario.reference if lockstep else None,
+                                    sample_time_s=scenario.sample_time_s)
     except ValueError as exc:
         raise LogError(f"{path}: {contents.describe()}; cannot analyse it: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)

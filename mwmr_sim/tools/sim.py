@@ -36,17 +36,23 @@ NODES = {
     "mpc_node": "mwmr_control.nodes.mpc_node",
 }
 
-#: (topic, publishing node, subscribing nodes) that must be discovered before the first step.
-LOOP = [
-    ("/odom", "plant_node", ("observer_node", "mpc_node", "reference_node")),
-    ("/wheel_commands", "mpc_node", ("plant_node", "observer_node")),
-    ("/reference/trajectory", "reference_node", ("mpc_node",)),
-    ("/disturbance_estimate", "observer_node", ("mpc_node",)),
-]
+def loop_endpoints(observer_wheel_input: str) -> list[tuple[str, str, tuple[str, ...]]]:
+    """(topic, publishing node, subscribing nodes) that must be discovered before the first step."""
+    encoders = observer_wheel_input == "encoders"
+    return [
+        ("/odom", "plant_node", ("observer_node", "mpc_node", "reference_node")),
+        ("/wheel_commands", "mpc_node", ("plant_node",) if encoders else ("plant_node", "observer_node")),
+        *([("/joint_states", "plant_node", ("observer_node",))] if encoders else []),
+        ("/reference/trajectory", "reference_node", ("mpc_node",)),
+        ("/disturbance_estimate", "observer_node", ("mpc_node",)),
+    ]
+
+
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
 DISCOVERY_TIMEOUT_S = 60.0
-RECORDED = ["/odom", "/wheel_commands", "/reference/trajectory", "/reference/odom", "/disturbance_estimate",
-            "/sim/disturbance", "/mpc/torque", "/mpc/status", "/diagnostics", "/clock"]
+RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/reference/trajectory", "/reference/odom",
+            "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth", "/mpc/torque", "/mpc/status",
+            "/diagnostics", "/clock"]
 
 
 def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lockstep: bool,
@@ -63,6 +69,8 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
         "reference_node": {**common, "scenario": str(scenario_path), "sample_time_s": scenario.sample_time_s,
                            "lockstep": lockstep, "horizon_steps": max(10, scenario.mpc.prediction_horizon)},
         "observer_node": {**common, "observer": observer, "lockstep": lockstep, "robot": robot,
+                          "wheel_input": "joint_states" if scenario.loop.observer_wheel_input == "encoders"
+                          else "commands",
                           **({observer: observer_block} if observer_block else {})},
         "mpc_node": {**common, "lockstep": lockstep, "use_estimate": controller != "mpc", "robot": robot,
                      "mpc": config_parameters(scenario.mpc), "limits": config_parameters(scenario.limits)},
@@ -134,10 +142,10 @@ class _Monitor:
     def spin_once(self, timeout_s: float = 0.05) -> None:
         self.rclpy.spin_once(self.node, timeout_sec=timeout_s)
 
-    def missing_endpoints(self, recording: bool) -> list[str]:
+    def missing_endpoints(self, loop: list[tuple[str, str, tuple[str, ...]]], recording: bool) -> list[str]:
         """Loop endpoints not discovered yet (node names), as readable strings."""
         missing = []
-        for topic, publisher, subscribers in LOOP:
+        for topic, publisher, subscribers in loop:
             pubs = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
             subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
             if publisher not in pubs:
@@ -239,13 +247,14 @@ def launch(plan: SimPlan) -> list[Child]:
             for node, module in modules.items()]
 
 
-def wait_for_discovery(monitor: "_Monitor", children: list[Child], timeout_s: float = DISCOVERY_TIMEOUT_S) -> None:
+def wait_for_discovery(monitor: "_Monitor", children: list[Child], plan: SimPlan,
+                       timeout_s: float = DISCOVERY_TIMEOUT_S) -> None:
     """Return once every endpoint of the loop (and the recorder) is discovered; raise if a node dies first."""
     deadline = time.monotonic() + timeout_s
     while True:
         monitor.spin_once(0.05)
         _raise_if_dead(children)
-        missing = monitor.missing_endpoints(recording=True)
+        missing = monitor.missing_endpoints(loop_endpoints(plan.scenario.loop.observer_wheel_input), recording=True)
         if not missing:
             return
         if time.monotonic() > deadline:
@@ -302,7 +311,7 @@ def run_sim(args: argparse.Namespace) -> tuple[int, dict[str, Any] | None]:
         print(f"[mwmr sim] {plan.scenario.name} run {plan.scenario.run_index}, controller {plan.controller}, "
               f"{'lockstep' if plan.lockstep else 'real-time'}, {plan.duration_s:.1f} s simulated; ROS_DOMAIN_ID="
               f"{plan.env['ROS_DOMAIN_ID']} (localhost only); logs in {plan.out / 'logs'}", flush=True)
-        wait_for_discovery(monitor, children)
+        wait_for_discovery(monitor, children, plan)
         monitor.send_start()
         run_started = time.monotonic()
         supervise(monitor, children, plan, args.timeout, args.quiet)
