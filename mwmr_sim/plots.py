@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-from mwmr_control.model import coupling_residual  # noqa: E402
+from mwmr_control.model import MecanumParams, coupling_residual  # noqa: E402
 from mwmr_sim.batch import RunLog  # noqa: E402
 from mwmr_sim.metrics import tracking_error  # noqa: E402
 
@@ -148,9 +148,14 @@ def plot_iae_boxplots(per_run: Sequence[dict[str, Any]], path: Path, key: str, t
 
 
 def write_all_figures(
-    logs: Sequence[RunLog], per_run: Sequence[dict[str, Any]], out_dir: Path, scenario_name: str
+    logs: Sequence[RunLog], per_run: Sequence[dict[str, Any]], out_dir: Path, scenario_name: str,
+    robot: MecanumParams | None = None, sample_time_s: float | None = None,
 ) -> list[Path]:
-    """Every figure for an experiment; returns the written paths."""
+    """Every figure for an experiment; returns the written paths.
+
+    With ``robot`` and ``sample_time_s`` also the paper's Figs. 14 and 16
+    (cumulative IAE) and the actual wheel speeds of eq. (53).
+    """
     out_dir = Path(out_dir)
     run = logs[0].run_index if logs else 1
     suffix = f"{scenario_name}, run {run}"
@@ -172,6 +177,10 @@ def write_all_figures(
         paths.append(plot_iae_boxplots(per_run, out_dir / "iae_disturbance_boxplot.png", "iae_disturbance",
                                        f"Disturbance-estimation IAE over {len(runs)} runs ({scenario_name})",
                                        "IAE [m] / [rad]"))
+    if robot is not None and sample_time_s is not None and logs:
+        from mwmr_sim.paper_figures import write_paper_figures  # it imports this module
+
+        paths += write_paper_figures(logs, robot, sample_time_s, out_dir, scenario_name)
     return paths
 
 

@@ -27,7 +27,6 @@ import itertools
 import json
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -37,6 +36,7 @@ import numpy as np
 from mwmr_control.share import load_yaml_mapping
 from mwmr_control.validation import ConfigError, require_choice
 from mwmr_sim.batch import CONTROLLERS, run_closed_loop
+from mwmr_sim.executor import make_executor
 from mwmr_sim.metrics import run_metrics
 from mwmr_sim.scenario import load_scenario
 
@@ -211,34 +211,26 @@ def _run_task(task: tuple[str, dict[str, Any], int, str, int]) -> dict[str, Any]
     }
 
 
-def run_sweep(spec: SweepSpec, jobs: int = 1, progress: Any = None) -> dict[str, Any]:
+def run_sweep(spec: SweepSpec, jobs: int = 1, progress: Any = None, dask: str | None = None) -> dict[str, Any]:
     """Run the campaign; returns the JSON-able result (records, per-point summary, break points).
 
     Parameters
     ----------
     spec : SweepSpec
     jobs : int
-        Worker processes.
+        Local worker processes.
     progress : object with ``update(n)`` and ``close()``, optional
         A progress bar (tqdm) advanced once per run.
+    dask : str, optional
+        A Dask scheduler address: the runs go to that cluster's workers.
     """
     started = time.perf_counter()
     points = sweep_points(spec)
     runs = seed_runs(spec)
     tasks = [(spec.base_scenario, plant_overrides(spec, p), p.index, c, r)
              for p in points for r in runs for c in spec.controllers]
-    records: list[dict[str, Any]] = []
-    if jobs <= 1:
-        for task in tasks:
-            records.append(_run_task(task))
-            if progress is not None:
-                progress.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for record in pool.map(_run_task, tasks, chunksize=2):
-                records.append(record)
-                if progress is not None:
-                    progress.update(1)
+    with make_executor(jobs, dask) as executor:
+        records = executor.map(_run_task, tasks, progress)
     if progress is not None:
         progress.close()
     summary = summarize_sweep(records, points, spec.controllers)

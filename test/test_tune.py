@@ -199,3 +199,13 @@ def test_fair_comparison_tables_and_verdict(tmp_path):
         assert (tmp_path / "fair" / "tuning" / name / "study.db").exists()
     figures = [Path(p).name for p in result["figures"]]
     assert {"tuning_objective.png", "cumulative_iae.png", "actual_wheel_speeds.png"} <= set(figures)
+
+
+def test_experiment_command_runs_the_fair_comparison(tmp_path):
+    """`mwmr experiment s_shape --tuned-on rectangle --trials N`: the issue's command, at a tiny budget."""
+    from conftest import mwmr
+
+    result = mwmr("experiment", "s_shape", "--runs", "1", "--tuned-on", "rectangle", "--trials", "2", "--jobs", "1",
+                  "--duration", "10", "--quiet", "--no-plots", "--out", str(tmp_path), timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "Equal-budget tuning" in result.stdout and (tmp_path / "fair_comparison.md").exists()

@@ -10,21 +10,21 @@ figure of one controller fed each odometry source.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from mwmr_control.share import load_yaml_mapping
+from mwmr_control.share import load_yaml_mapping, resolve_scenario_path
 from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import CONTROLLERS, RunLog, run_closed_loop
+from mwmr_sim.campaign import ScenarioSource, experiment_tasks, simulate
+from mwmr_sim.executor import add_executor_arguments, make_executor
 from mwmr_sim.metrics import format_table, run_metrics, summarize, write_run_csv
-from mwmr_control.share import resolve_scenario_path
 from mwmr_sim.scenario import load_scenario
 
 
@@ -37,14 +37,6 @@ def parse_controllers(text: str) -> list[str]:
         if name not in CONTROLLERS:
             raise ConfigError(f"--controllers {name!r} is invalid: allowed all or a list of {', '.join(CONTROLLERS)}")
     return names
-
-
-def _one_run(task: tuple[str, dict[str, Any], str, int, str]) -> tuple[dict[str, Any], RunLog]:
-    scenario_path, overrides, controller, run_index, csv_dir = task
-    scenario = load_scenario(scenario_path, run_index, overrides)
-    log = run_closed_loop(scenario, controller)
-    write_run_csv(log, Path(csv_dir) / f"{controller}_run{run_index:02d}.csv")
-    return run_metrics(log, scenario), log
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="Monte Carlo runs n_e = 1..N (default: the scenario's monte_carlo.runs, 1 for case 1)")
     parser.add_argument("--duration", type=float, default=None, help="override the scenario duration [s]")
     parser.add_argument("--out", type=Path, default=Path("runs/experiment"), help="output folder")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes")
+    add_executor_arguments(parser)
     parser.add_argument("--plot-run", type=int, default=None,
                         help="run whose time series are plotted (default: the middle run)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -77,6 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--compare-odometry-sources", action="store_true",
                         help="also run AVPSMO-MPC on the plot run with each odometry source (measured_pose, "
                              "wheel_odometry) and plot what its observer sees with each")
+    fair = parser.add_argument_group("fair comparison")
+    fair.add_argument("--tuned-on", default=None, metavar="SCENARIO",
+                      help="tune the five observers on SCENARIO with --trials optuna trials each (tracking IAE), "
+                           "then evaluate every controller on this scenario's runs, as shipped and tuned")
+    fair.add_argument("--trials", type=int, default=100, help="with --tuned-on: optuna trials per observer")
     sweep = parser.add_argument_group("robustness campaign")
     sweep.add_argument("--sweep", nargs="?", const="default", default=None, metavar="SWEEP.yaml",
                        help="run the robustness campaign (all six controllers, one factor at a time around the "
@@ -148,23 +145,18 @@ def run_experiment(args: argparse.Namespace) -> dict[str, Any]:
     csv_dir = out / "csv"
     csv_dir.mkdir(parents=True, exist_ok=True)
     plot_run = args.plot_run if args.plot_run is not None else (runs + 1) // 2
-    tasks = [(scenario_path, overrides, c, n, str(csv_dir)) for n in range(1, runs + 1) for c in controllers]
+    source = ScenarioSource.load(scenario_path, overrides)
+    # Every log comes back (its CSV is written here: workers never write files); only the plot run's is kept.
+    tasks = [dataclasses.replace(t, keep_log=True) for t in experiment_tasks(source, controllers, range(1, runs + 1))]
     per_run: list[dict[str, Any]] = []
     plot_logs: dict[str, RunLog] = {}
     progress = _progress(len(tasks), args.quiet)
-    jobs = max(1, min(args.jobs, len(tasks)))
-    if jobs == 1:
-        results = (_one_run(task) for task in tasks)
-        for metrics, log in results:
-            _collect(metrics, log, plot_run, per_run, plot_logs)
+    with make_executor(max(1, min(args.jobs, len(tasks))), args.dask) as executor:
+        for _, result in executor.imap_unordered(simulate, tasks):
+            log = result.log
+            write_run_csv(log, csv_dir / f"{log.controller}_run{log.run_index:02d}.csv")
+            _collect(result.metrics, log, plot_run, per_run, plot_logs)
             progress.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_one_run, task) for task in tasks]
-            for future in as_completed(futures):
-                metrics, log = future.result()
-                _collect(metrics, log, plot_run, per_run, plot_logs)
-                progress.update(1)
     progress.close()
     order = {c: i for i, c in enumerate(controllers)}
     per_run.sort(key=lambda r: (r["run_index"], order[r["controller"]]))
@@ -174,7 +166,8 @@ def run_experiment(args: argparse.Namespace) -> dict[str, Any]:
         from mwmr_sim.plots import write_all_figures
 
         logs = [plot_logs[c] for c in controllers if c in plot_logs]
-        figures = [str(p) for p in write_all_figures(logs, per_run, out / "figures", first.name)]
+        figures = [str(p) for p in write_all_figures(logs, per_run, out / "figures", first.name, first.robot,
+                                                     first.sample_time_s)]
     odometry_sources = None
     if args.compare_odometry_sources:
         odometry_sources, figure = compare_odometry_sources(scenario_path, overrides, plot_run, out, args.no_plots)
@@ -264,13 +257,25 @@ def run_sweep_command(args: argparse.Namespace) -> dict[str, Any]:
         spec = spec_from_file(Path(args.sweep), **extra)
     total = len(sweep_points(spec)) * len(seed_runs(spec)) * len(spec.controllers)
     progress = _progress(total, args.quiet)
-    result = run_sweep(spec, jobs=max(1, args.jobs), progress=progress)
+    result = run_sweep(spec, jobs=max(1, args.jobs), progress=progress, dask=args.dask)
     write_outputs(result, args.out, plots=not args.no_plots)
     return result
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.tuned_on is not None:
+        from mwmr_sim.fair_comparison import fair_comparison
+
+        try:
+            with make_executor(args.jobs, args.dask) as executor:
+                fair_comparison(args.out, executor, args.trials, args.tuned_on, args.scenario or "s_shape",
+                                args.runs or 30, quiet=args.quiet, figures=not args.no_plots)
+        except ConfigError as exc:
+            print(f"mwmr experiment: {exc}", file=sys.stderr)
+            return 2
+        print((args.out / "fair_comparison.md").read_text())
+        return 0
     if args.sweep is not None:
         try:
             result = run_sweep_command(args)

@@ -134,7 +134,8 @@ def make_report(path: Path, out: Path, scenario_name: str | None = None, rerun: 
     if plots:
         from mwmr_sim.plots import write_all_figures
 
-        result["figures"] = [str(p) for p in write_all_figures(logs, [metrics], out / "figures", scenario.name)]
+        result["figures"] = [str(p) for p in write_all_figures(logs, [metrics], out / "figures", scenario.name,
+                                                               scenario.robot, scenario.sample_time_s)]
     (out / "metrics.json").write_text(json.dumps(result, indent=2))
     return result
 
