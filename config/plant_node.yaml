@@ -21,6 +21,10 @@
     expected_odom_subscribers: 3
     # lockstep: also wait for a message on /sim/start (mwmr sim sends it after discovery); read-only
     wait_for_start_signal: false
+    # what the simulated base takes: wheels (sensor_msgs/JointState on wheel_commands) or twist
+    #   (geometry_msgs/TwistStamped on cmd_vel, turned into wheel speeds with J_v of the nominal robot, as a
+    #   base driver does); one of wheels, twist; read-only
+    command_input: wheels
     # real-time mode: a command older than this is replaced by zero speeds [s]; [0.01, 60]
     command_timeout_s: 0.5
     # wheel joint names in the core's order front-left, front-right, rear-left, rear-right; a list of 4 names;

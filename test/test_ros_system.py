@@ -270,3 +270,18 @@ def test_realistic_lockstep_sim_equals_the_batch_runner(tmp_path, wheel_input):
     steps = len(stamps)
     assert np.array_equal(commands.stamps[:steps], stamps)  # the same delayed samples, answered in order
     np.testing.assert_allclose(commands.values[:steps], batch.wheel_command, atol=1e-6)
+
+
+def test_twist_command_path_tracks_like_the_wheel_speed_path(sim_run, tmp_path):
+    """mpc_node publishes J_r w on cmd_vel, the plant turns it back with J_v: J_v J_r w = w for
+    coupling-consistent w, so the rectangle is tracked as on the wheel-speed path, to rounding."""
+    out, _ = sim_run
+    result = mwmr("sim", "--scenario", "rectangle", "--duration", str(DURATION), "--command-interface", "twist",
+                  "--out", str(tmp_path), "--domain-id", str(next_domain_id()), "--quiet", "--no-plots", timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    wheels = read_csv(out / "report" / "csv" / "avpsmo_run01.csv")
+    twist = read_csv(tmp_path / "report" / "csv" / "avpsmo_run01.csv")
+    for name in ("x", "y", "phi"):
+        assert np.max(np.abs(twist[name] - wheels[name])) <= 1e-9, name
+    metrics = json.loads((tmp_path / "metrics.json").read_text())["per_run"][0]
+    assert metrics["constraint_violations"] == 0

@@ -37,6 +37,10 @@ class PlantNodeOptions:
                                            read_only=True)
     wait_for_start_signal: bool = param(False, "lockstep: also wait for a message on /sim/start (mwmr sim sends it "
                                         "after discovery)", read_only=True)
+    command_input: str = param("wheels", "what the simulated base takes: wheels (sensor_msgs/JointState on "
+                               "wheel_commands) or twist (geometry_msgs/TwistStamped on cmd_vel, turned into wheel "
+                               "speeds with J_v of the nominal robot, as a base driver does)",
+                               choices=("wheels", "twist"), read_only=True)
     command_timeout_s: float = param(0.5, "real-time mode: a command older than this is replaced by zero speeds", "s",
                                      lower=0.01, upper=60.0)
     wheel_joint_names: tuple[str, ...] = param(DEFAULT_WHEEL_JOINTS, WHEEL_NAMES_TEXT, length=4, read_only=True)

@@ -43,12 +43,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty
 
+from mwmr_control.model import body_to_wheel_jacobian
 from mwmr_control.nodes.conversions import (
     NS_PER_S,
     contract_qos,
     make_odometry,
     make_twist_stamped,
     ns_to_stamp,
+    stamp_to_ns,
     valid_wheels,
 )
 from mwmr_control.nodes.params import (
@@ -106,7 +108,11 @@ class PlantNode(ExplainedParameters, Node):
         self.disturbance_pub = self.create_publisher(TwistStamped, "sim/disturbance", qos)
         self.truth_pub = self.create_publisher(Odometry, "sim/ground_truth", qos)
         self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
-        self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos)
+        if self.options.command_input == "wheels":
+            self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos)
+        else:  # a base that takes a body twist: its driver turns it into wheel speeds with its own geometry
+            self._jv = body_to_wheel_jacobian(scenario.robot)
+            self.command_sub = self.create_subscription(TwistStamped, "cmd_vel", self._on_twist, qos)
         self._start_signal = not self.options.wait_for_start_signal
         if not self._start_signal:
             self.create_subscription(Empty, "/sim/start", self._on_start, qos)
@@ -172,11 +178,23 @@ class PlantNode(ExplainedParameters, Node):
         self.disturbance_pub.publish(make_twist_stamped(stamp_ns, truth.disturbance_body))
         self.truth_pub.publish(make_odometry(stamp_ns, truth.pose, truth.twist_body))
 
+    def _on_twist(self, msg: TwistStamped) -> None:
+        """A body twist command (geometry_msgs/TwistStamped in base_link): wheel speeds J_v twist."""
+        stamp, twist = stamp_to_ns(msg.header.stamp), msg.twist
+        body = np.array([twist.linear.x, twist.linear.y, twist.angular.z])
+        if not np.all(np.isfinite(body)):
+            self.get_logger().error("ignoring a non-finite twist command", throttle_duration_sec=5.0)
+            return
+        self._apply_command(stamp, self._jv @ body)
+
     def _on_command(self, msg: JointState) -> None:
         parsed = valid_wheels(msg, self.wheel_joints, self.get_logger(), "wheel command")
         if parsed is None:
             return
-        stamp, wheels = parsed
+        self._apply_command(*parsed)
+
+    def _apply_command(self, stamp: int, wheels: np.ndarray) -> None:
+        """Real time: hold the newest command. Lockstep: integrate one period on the awaited answer."""
         if not self.lockstep:
             self._command = wheels
             self._command_received_ns = self.get_clock().now().nanoseconds

@@ -36,12 +36,15 @@ NODES = {
     "mpc_node": "mwmr_control.nodes.mpc_node",
 }
 
-def loop_endpoints(observer_wheel_input: str) -> list[tuple[str, str, tuple[str, ...]]]:
+def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels") -> list[tuple[str, str, tuple[str, ...]]]:
     """(topic, publishing node, subscribing nodes) that must be discovered before the first step."""
     encoders = observer_wheel_input == "encoders"
+    twist = command_interface == "twist"
+    wheel_readers = (() if twist else ("plant_node",)) + (() if encoders else ("observer_node",))
     return [
         ("/odom", "plant_node", ("observer_node", "mpc_node", "reference_node")),
-        ("/wheel_commands", "mpc_node", ("plant_node",) if encoders else ("plant_node", "observer_node")),
+        *([("/wheel_commands", "mpc_node", wheel_readers)] if wheel_readers else []),
+        *([("/cmd_vel", "mpc_node", ("plant_node",))] if twist else []),
         *([("/joint_states", "plant_node", ("observer_node",))] if encoders else []),
         ("/reference/trajectory", "reference_node", ("mpc_node",)),
         ("/disturbance_estimate", "observer_node", ("mpc_node",)),
@@ -50,13 +53,13 @@ def loop_endpoints(observer_wheel_input: str) -> list[tuple[str, str, tuple[str,
 
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
 DISCOVERY_TIMEOUT_S = 60.0
-RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/reference/trajectory", "/reference/odom",
+RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/cmd_vel", "/reference/trajectory", "/reference/odom",
             "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth", "/mpc/torque", "/mpc/status",
             "/diagnostics", "/clock"]
 
 
 def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lockstep: bool,
-                    duration_s: float, recording: bool) -> dict[str, dict[str, Any]]:
+                    duration_s: float, recording: bool, command_interface: str = "wheels") -> dict[str, dict[str, Any]]:
     """The ``ros__parameters`` of each node for this run (the scenario's values, so it matches the batch run)."""
     observer = CONTROLLER_TO_OBSERVER[controller]
     robot = config_parameters(scenario.robot)
@@ -65,6 +68,7 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
     return {
         "plant_node": {"scenario": str(scenario_path), "run_index": scenario.run_index, "lockstep": lockstep,
                        "duration_s": float(duration_s), "expected_odom_subscribers": 4 if recording else 3,
+                       "command_input": command_interface,
                        "plant": config_parameters(scenario.plant)},
         "reference_node": {**common, "scenario": str(scenario_path), "sample_time_s": scenario.sample_time_s,
                            "lockstep": lockstep, "horizon_steps": max(10, scenario.mpc.prediction_horizon)},
@@ -73,6 +77,7 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
                           else "commands",
                           **({observer: observer_block} if observer_block else {})},
         "mpc_node": {**common, "lockstep": lockstep, "use_estimate": controller != "mpc", "robot": robot,
+                     "twist_output": "twist_stamped" if command_interface == "twist" else "none",
                      "mpc": config_parameters(scenario.mpc), "limits": config_parameters(scenario.limits)},
     }
 
@@ -101,6 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: scenario's)")
     parser.add_argument("--params-dir", type=Path, default=None,
                         help="folder with <node>.yaml parameter files applied after the scenario's")
+    parser.add_argument("--command-interface", choices=("wheels", "twist"), default="wheels",
+                        help="how the MPC drives the simulated base: wheel speeds (JointState on wheel_commands) or a "
+                             "body twist (TwistStamped on cmd_vel, as mecanum_drive_controller takes)")
     parser.add_argument("--realtime", action="store_true",
                         help="real-time mode: the plant steps on a wall timer instead of waiting for commands")
     parser.add_argument("--out", type=Path, default=Path("runs/sim"), help="output folder (logs, params, report)")
@@ -153,8 +161,10 @@ class _Monitor:
             for s in subscribers:
                 if s not in subs:
                     missing.append(f"{topic} subscriber {s}")
-        if recording:
+        if recording:  # every recorded topic that has a publisher (cmd_vel only in the twist path, ...)
             for topic in RECORDED:
+                if not self.node.get_publishers_info_by_topic(topic):
+                    continue
                 if "recorder_node" not in {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}:
                     missing.append(f"{topic} subscriber recorder_node")
         return missing
@@ -188,6 +198,7 @@ class SimPlan:
     record: Path
     param_files: dict[str, list[Path]]
     env: dict[str, str]
+    command_interface: str = "wheels"
 
 
 @dataclass
@@ -216,7 +227,8 @@ def prepare(args: argparse.Namespace) -> SimPlan:
         record.unlink()
     for stale in ("logs", "params", "report"):
         shutil.rmtree(out / stale, ignore_errors=True)
-    params = node_parameters(scenario, scenario_path, args.controller, lockstep, duration, recording=True)
+    params = node_parameters(scenario, scenario_path, args.controller, lockstep, duration, recording=True,
+                             command_interface=args.command_interface)
     params["plant_node"]["wait_for_start_signal"] = True
     generated = write_params(params, out / "params")
     metadata = {"mwmr_run": {"scenario_name": scenario.name, "scenario_file": str(scenario_path),
@@ -236,7 +248,7 @@ def prepare(args: argparse.Namespace) -> SimPlan:
             if candidate.exists():
                 param_files[node].append(candidate)
     return SimPlan(scenario, scenario_path, args.controller, lockstep, duration, out, record, param_files,
-                   private_ros_env(args.domain_id))
+                   private_ros_env(args.domain_id), args.command_interface)
 
 
 def launch(plan: SimPlan) -> list[Child]:
@@ -254,7 +266,8 @@ def wait_for_discovery(monitor: "_Monitor", children: list[Child], plan: SimPlan
     while True:
         monitor.spin_once(0.05)
         _raise_if_dead(children)
-        missing = monitor.missing_endpoints(loop_endpoints(plan.scenario.loop.observer_wheel_input), recording=True)
+        missing = monitor.missing_endpoints(loop_endpoints(plan.scenario.loop.observer_wheel_input,
+                                                           plan.command_interface), recording=True)
         if not missing:
             return
         if time.monotonic() > deadline:
