@@ -16,7 +16,12 @@
     horizon_steps: 10
     # publish for every new odometry stamp (simulation) instead of on a timer; read-only
     lockstep: false
-    # real-time mode: the reference starts this long after the node [s]; [0, 1e6]; read-only
+    # real-time mode: the reference starts this long after it may start (see start_subscribers) [s]; [0, 1e6];
+    #   read-only
     start_delay_s: 0.0
+    # real-time mode: the reference holds its first point until reference/trajectory has this many subscribers
+    #   (the controller; mwmr sim counts its recorder too), so it never runs away from a controller that is
+    #   still starting; 0: start at once [subscribers]; an integer in [0, 1000]; read-only
+    start_subscribers: 1
     # frame of the reference poses; read-only
     frame_id: odom

@@ -19,7 +19,7 @@ import numpy as np
 
 from mwmr_control.compensation import WheelLimits
 from mwmr_control.model import MecanumParams
-from mwmr_control.mpc import MpcConfig
+from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.observers import OBSERVERS, observer_config
 from mwmr_control.reference import ReferenceTrajectory, reference_from_config
 from mwmr_control.schema import param, validate_fields

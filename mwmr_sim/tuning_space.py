@@ -28,7 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from mwmr_control.mpc import MpcConfig
+from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.observers import OBSERVERS
 from mwmr_control.schema import Spec, schema
 

@@ -32,10 +32,13 @@ def test_two_robots_track_their_own_references(node_processes, probe_factory):
     qos = contract_qos(False)
     errors: dict[str, list[float]] = {ns: [] for ns in ROBOTS}
     latest: dict[str, dict[str, np.ndarray]] = {ns: {} for ns in ROBOTS}
+    references: dict[str, list[np.ndarray]] = {ns: [] for ns in ROBOTS}
 
     def listen(ns: str, topic: str):
         def on(msg):
             latest[ns][topic] = odometry_to_arrays(msg)[1]
+            if topic == "ref":
+                references[ns].append(latest[ns]["ref"][:2])
             if topic == "odom" and "ref" in latest[ns]:
                 errors[ns].append(float(np.hypot(*(latest[ns]["odom"][:2] - latest[ns]["ref"][:2]))))
         return on
@@ -50,13 +53,21 @@ def test_two_robots_track_their_own_references(node_processes, probe_factory):
         return expected <= found
 
     assert probe.spin_until(everyone_up, 60.0)
-    assert probe.spin_until(lambda: all(len(e) > 60 for e in errors.values()), 60.0)
+    # Converged: the last 20 samples (2 s) within 0.1 m of its own reference. Rectangle run 1 starts about
+    # 1 m off its reference and the convergence time in real time depends on when each MPC starts (8
+    # processes on the machine), so wait for the condition, with a deadline; cross-talk never converges.
+    def converged(e: list[float]) -> bool:
+        return len(e) > 60 and max(e[-20:]) < 0.1
+
+    probe.spin_until(lambda: all(converged(e) for e in errors.values()), 90.0)
     for ns in ROBOTS:
-        assert max(errors[ns][-20:]) < 0.1, (ns, errors[ns][-20:])
+        assert converged(errors[ns]), (ns, len(errors[ns]), [round(e, 3) for e in errors[ns][::10]])
         # Each robot's command topic has its own controller only, and each controller hears its own plant only.
         publishers = probe.node.get_publishers_info_by_topic(f"/{ns}/wheel_commands")
         assert [(p.node_namespace, p.node_name) for p in publishers] == [(f"/{ns}", "mpc_node")]
         odom_publishers = probe.node.get_publishers_info_by_topic(f"/{ns}/odom")
         assert [(p.node_namespace, p.node_name) for p in odom_publishers] == [(f"/{ns}", "plant_node")]
-    start = {ns: latest[ns]["ref"][:2] for ns in ROBOTS}
-    assert np.linalg.norm(start["robot1"] - start["robot2"]) > 0.05  # really two different references
+    # Really two different references (both may start at the origin): their paths part.
+    n = min(len(references[ns]) for ns in ROBOTS)
+    gap = np.linalg.norm(np.array(references["robot1"][:n]) - np.array(references["robot2"][:n]), axis=1)
+    assert gap.max() > 0.05, gap.max()

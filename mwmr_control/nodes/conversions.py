@@ -173,6 +173,57 @@ def make_reference_trajectory(
     return msg
 
 
+class ReferenceTrajectoryWriter:
+    """Fills one reused MultiDOFJointTrajectory in place: what :func:`make_reference_trajectory` builds, cheaper.
+
+    Building ~13 message objects per point for 11 points costs ~110 us per
+    step; the reference node publishes one horizon per control period. Here
+    the points and their constant ``time_from_start = j T`` are made once and
+    each call only writes the floats. ``publish`` serialises the message at
+    the call, so reusing the object between calls is safe.
+
+    Parameters
+    ----------
+    sample_time_s : float
+        T [s], the spacing of the points.
+    frame_id, joint : str
+        Header frame of the poses and velocities (REP-105 ``odom``) and the joint name.
+    """
+
+    def __init__(self, sample_time_s: float, frame_id: str = "odom", joint: str = "base_link") -> None:
+        self._step_ns = int(round(sample_time_s * NS_PER_S))
+        self._msg = MultiDOFJointTrajectory()
+        self._msg.header.frame_id = frame_id
+        self._msg.joint_names = [joint]
+        self._points: list[tuple[MultiDOFJointTrajectoryPoint, Transform, Twist]] = []
+
+    def _resize(self, n: int) -> None:
+        while len(self._points) < n:
+            point = MultiDOFJointTrajectoryPoint()
+            tf, vel = Transform(), Twist()
+            point.transforms = [tf]
+            point.velocities = [vel]
+            point.time_from_start = Duration(nanoseconds=len(self._points) * self._step_ns).to_msg()
+            self._points.append((point, tf, vel))
+        if len(self._msg.points) != n:
+            self._msg.points = [p for p, _, _ in self._points[:n]]
+
+    def fill(self, stamp_ns: int, horizon: np.ndarray) -> MultiDOFJointTrajectory:
+        """The message for ``horizon`` (N, 6) = ``[x, y, phi, vx, vy, wz]`` per row, stamped ``stamp_ns``.
+
+        The returned object is overwritten by the next call.
+        """
+        states = np.asarray(horizon, dtype=float)
+        self._resize(len(states))
+        sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = sec, nanosec
+        for (_, tf, vel), row in zip(self._points, states.tolist()):
+            tf.translation.x, tf.translation.y = row[0], row[1]
+            _, _, tf.rotation.z, tf.rotation.w = yaw_to_quaternion(row[2])
+            vel.linear.x, vel.linear.y, vel.angular.z = row[3], row[4], row[5]
+        return self._msg
+
+
 # ------------------------------------------------------------- disturbance
 def make_twist_stamped(stamp_ns: int, vector: np.ndarray, frame_id: str = "base_link") -> TwistStamped:
     """``(f_x, f_y, f_w)`` as TwistStamped ``linear.x, linear.y, angular.z``."""

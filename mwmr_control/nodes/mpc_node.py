@@ -50,7 +50,7 @@ from mwmr_control.compensation import WheelLimits
 from mwmr_control.frames import NS_PER_S
 from mwmr_control.input_gate import GateConfig, InputGate, ReferenceSample, horizon_covers
 from mwmr_control.model import MecanumParams
-from mwmr_control.mpc import MpcConfig
+from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.nodes.conversions import (
     contract_qos,
     estimate_sample,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from mwmr_control.compensation import WheelLimits
 from mwmr_control.input_gate import GateConfig
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS, MecanumParams
-from mwmr_control.mpc import MpcConfig
+from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.observers import OBSERVERS
 from mwmr_control.schema import NodeSchema, Section, param, validate_fields
 from mwmr_control.stepping import StepperConfig
@@ -110,8 +110,12 @@ class ReferenceNodeOptions:
                                upper=1000, read_only=True)
     lockstep: bool = param(False, "publish for every new odometry stamp (simulation) instead of on a timer",
                            read_only=True)
-    start_delay_s: float = param(0.0, "real-time mode: the reference starts this long after the node", "s",
-                                 lower=0.0, upper=1e6, read_only=True)
+    start_delay_s: float = param(0.0, "real-time mode: the reference starts this long after it may start (see "
+                                      "start_subscribers)", "s", lower=0.0, upper=1e6, read_only=True)
+    start_subscribers: int = param(1, "real-time mode: the reference holds its first point until reference/trajectory "
+                                      "has this many subscribers (the controller; mwmr sim counts its recorder too), "
+                                      "so it never runs away from a controller that is still starting; 0: start at "
+                                      "once", "subscribers", lower=0, upper=1000, read_only=True)
     frame_id: str = param("odom", "frame of the reference poses", read_only=True)
 
     def __post_init__(self) -> None:

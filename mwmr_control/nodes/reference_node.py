@@ -22,9 +22,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from mwmr_control.model import world_to_body
 from mwmr_control.nodes.conversions import (
     NS_PER_S,
+    ReferenceTrajectoryWriter,
     contract_qos,
     make_odometry,
-    make_reference_trajectory,
     stamp_to_ns,
 )
 from mwmr_control.nodes.options import REFERENCE_NODE, ReferenceNodeOptions
@@ -51,11 +51,12 @@ class ReferenceNode(ExplainedParameters, Node):
         self.odom_pub = self.create_publisher(Odometry, "reference/odom", qos)
         refuse_unknown_parameters(self)
         self._step_ns = int(round(self.sample_time_s * NS_PER_S))
+        self._trajectory = ReferenceTrajectoryWriter(self.sample_time_s, self.frame_id)
         self._last_published: int | None = None
         if self.lockstep:
             self.create_subscription(Odometry, "odom", self._on_odom, contract_qos(True))
         else:
-            self._start_ns = self.get_clock().now().nanoseconds + int(self.options.start_delay_s * NS_PER_S)
+            self._start_ns: int | None = None  # set once the controller listens (start_subscribers)
             self.create_timer(self.sample_time_s, self._on_timer)
         self.get_logger().info(f"reference_node up: {self.reference.duration_s:.1f} s of reference, "
                                f"{'lockstep' if self.lockstep else 'real-time'}")
@@ -82,13 +83,19 @@ class ReferenceNode(ExplainedParameters, Node):
         self.publish_at(stamp_ns, stamp_ns / NS_PER_S)
 
     def _on_timer(self) -> None:
+        """Real time: the horizon from now; the first point (held) until the controller listens."""
         now_ns = self.get_clock().now().nanoseconds
-        self.publish_at(now_ns, max(0.0, (now_ns - self._start_ns) / NS_PER_S))
+        if self._start_ns is None and self.trajectory_pub.get_subscription_count() >= self.options.start_subscribers:
+            self._start_ns = now_ns + int(self.options.start_delay_s * NS_PER_S)
+            self.get_logger().info(f"reference time starts in {self.options.start_delay_s:.2f} s "
+                                   f"({self.trajectory_pub.get_subscription_count()} subscribers)")
+        elapsed_s = 0.0 if self._start_ns is None else (now_ns - self._start_ns) / NS_PER_S
+        self.publish_at(now_ns, max(0.0, elapsed_s))
 
     def publish_at(self, stamp_ns: int, reference_time_s: float) -> None:
         """Publish the horizon from ``reference_time_s`` [s], stamped ``stamp_ns``."""
         horizon = self.reference.horizon(reference_time_s, self.steps, self.sample_time_s)
-        self.trajectory_pub.publish(make_reference_trajectory(stamp_ns, horizon, self.sample_time_s, self.frame_id))
+        self.trajectory_pub.publish(self._trajectory.fill(stamp_ns, horizon))
         now = horizon[0]
         self.odom_pub.publish(make_odometry(stamp_ns, now[:3], world_to_body(now[2], now[3:]), self.frame_id,
                                             "reference_link"))

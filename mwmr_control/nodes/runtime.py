@@ -53,7 +53,7 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
     reason = "shutdown requested"
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = make_ros_executor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
@@ -87,6 +87,26 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
         if rclpy.ok():
             rclpy.try_shutdown()
     return code
+
+
+#: ``MWMR_EXECUTOR=single`` falls back to rclpy's SingleThreadedExecutor (e.g. to rule the executor out).
+EXECUTOR_ENV = "MWMR_EXECUTOR"
+
+
+def make_ros_executor():
+    """rclpy's EventsExecutor (C++ event queue), or the SingleThreadedExecutor with ``MWMR_EXECUTOR=single``.
+
+    Why: the SingleThreadedExecutor rebuilds its wait set in Python on every
+    wake-up; per lockstep period that cost 4.3-7 ms against 0.12 ms of control
+    work (benchmarks/bench_latency.py, README "Speed"). The EventsExecutor
+    dispatches from a C++ queue: lockstep 11.1 s -> 7.3 s for the 160 s
+    rectangle, same trajectory.
+    """
+    if os.environ.get(EXECUTOR_ENV, "events") == "single":
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor()
 
 
 class _StopFlag(threading.Event):

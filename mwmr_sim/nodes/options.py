@@ -67,6 +67,10 @@ class RecorderOptions:
                                       read_only=True)
     metadata_json: str = param("", "JSON object {name: {key: value}} stored as MCAP metadata (scenario, parameters)",
                                read_only=True)
+    niceness: int = param(0, "raise the process's nice value by this at start, so the recorder yields the CPU to "
+                             "the control loop (real time; mwmr sim --realtime uses 10). Keep 0 when the machine "
+                             "is saturated (lockstep): a starved recorder can fall behind its queue", "1",
+                          lower=0, upper=19, read_only=True)
 
     def __post_init__(self) -> None:
         validate_fields(self)

@@ -224,10 +224,10 @@ class PlantNode(ExplainedParameters, Node):
                 self._publish_sample(sample, now - period_ns)
         self.base.step_sample(self._command)
         self._samples_done += 1
-        self._publish_truth(now)
         for queued in self.base.sensor.drain():  # measured now; each waits for its own delay
             self._outbox.append((now + (queued.delivery_ns - queued.stamp_ns), queued, now))
         self._deliver_due()
+        self._publish_truth(now)  # after the odometry: the truth is for the log, not the control loop
         if self.options.duration_s > 0.0 and self._samples_done >= self._total_samples:
             request_shutdown(self, 0)
 

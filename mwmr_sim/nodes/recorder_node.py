@@ -15,6 +15,7 @@ overwritten.
 from __future__ import annotations
 
 import json
+import os
 import struct
 from pathlib import Path
 from typing import Any
@@ -71,6 +72,8 @@ class RecorderNode(ExplainedParameters, Node):
         super().__init__("recorder_node")
         options: RecorderOptions = declare_schema(self, RECORDER_NODE)[RecorderOptions].build()
         refuse_unknown_parameters(self)
+        if options.niceness:
+            os.nice(options.niceness)
         path = Path(options.output)
         if path.exists():
             raise ConfigError(f"output = {options.output!r} is invalid: the file exists and is never overwritten")

@@ -52,6 +52,8 @@ def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels")
 
 
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
+#: nice increment of the recorder in real-time mode (benchmarks/bench_latency.py measures with it).
+REALTIME_RECORDER_NICENESS = 10
 DISCOVERY_TIMEOUT_S = 60.0
 RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/cmd_vel", "/reference/trajectory", "/reference/odom",
             "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth", "/mpc/torque", "/mpc/status",
@@ -71,7 +73,8 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
                        "command_input": command_interface,
                        "plant": config_parameters(scenario.plant)},
         "reference_node": {**common, "scenario": str(scenario_path), "sample_time_s": scenario.sample_time_s,
-                           "lockstep": lockstep, "horizon_steps": max(10, scenario.mpc.prediction_horizon)},
+                           "lockstep": lockstep, "horizon_steps": max(10, scenario.mpc.prediction_horizon),
+                           "start_subscribers": 2 if recording else 1},  # real time: the MPC (+ the recorder)
         "observer_node": {**common, "observer": observer, "lockstep": lockstep, "robot": robot,
                           "wheel_input": "joint_states" if scenario.loop.observer_wheel_input == "encoders"
                           else "commands",
@@ -239,7 +242,9 @@ def prepare(args: argparse.Namespace) -> SimPlan:
                 "mwmr_parameters": {node: path.read_text() for node, path in generated.items()}}
     recorder_file = out / "params" / "recorder_node.yaml"
     recorder_file.write_text(dump_parameters({"output": str(record), "topics": RECORDED, "use_sim_time": lockstep,
-                                              "metadata_json": json.dumps(metadata)}))
+                                              "metadata_json": json.dumps(metadata),
+                                              # Real time: the recorder yields the CPU to the loop.
+                                              "niceness": 0 if lockstep else REALTIME_RECORDER_NICENESS}))
     param_files = {node: [path] for node, path in generated.items()}
     param_files["recorder_node"] = [recorder_file]
     if args.params_dir is not None:  # the user's files apply after the scenario's
