@@ -48,6 +48,27 @@ def config_dirs() -> list[Path]:
     return seen
 
 
+#: The Fast DDS participant profile shipped in ``config/dds`` (discovery timing only).
+DDS_PROFILE = "dds/fastdds_discovery.xml"
+
+
+def dds_profile_path() -> Path | None:
+    """The shipped Fast DDS profile (:data:`DDS_PROFILE`) in the first config folder that has it, or None."""
+    for directory in config_dirs():
+        if (directory / DDS_PROFILE).is_file():
+            return directory / DDS_PROFILE
+    return None
+
+
+def dds_profile_env(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with the shipped Fast DDS profile, unless it already names a profile file."""
+    profile = dds_profile_path()
+    if profile is not None and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE") \
+            and not env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile), FASTDDS_DEFAULT_PROFILES_FILE=str(profile))
+    return env
+
+
 def scenario_dirs() -> list[Path]:
     """Folders holding named scenarios (``<config>/scenarios``)."""
     return [d / "scenarios" for d in config_dirs() if (d / "scenarios").is_dir()]

@@ -18,9 +18,12 @@ from typing import Callable
 
 import pytest
 
+from mwmr_control.share import dds_profile_env
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+os.environ.update(dds_profile_env(dict(os.environ)))  # as mwmr sim: the shipped discovery-timing profile
 
 REPO = Path(__file__).resolve().parent.parent
 _DOMAINS = itertools.count()

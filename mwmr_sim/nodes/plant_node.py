@@ -160,18 +160,18 @@ class PlantNode(ExplainedParameters, Node):
         self._publish_tick()
 
     def _publish_tick(self) -> None:
-        """Everything of the control instant t_k: clock, truth, this period's joint states, one odometry."""
+        """Everything of the control instant t_k: clock, this period's joint states, one odometry, then the truth."""
         tick_ns = self.base.time_ns
-        if self.clock_pub is not None:
+        if self.clock_pub is not None:  # first: the recorder logs what follows at this tick's sim time
             self.clock_pub.publish(Clock(clock=ns_to_stamp(tick_ns)))
-        self._publish_truth(tick_ns)
         seen = self.base.observe()
-        for sample in seen.joint_samples:
+        for sample in seen.joint_samples:  # before the odometry: the observer integrates them up to it
             self.joint_pub.publish(make_wheel_joint_state(sample.stamp_ns, self.wheel_joints, sample.wheel_positions,
                                                           sample.wheel_velocities))
         odometry = seen.odometry
         self._awaited_stamp = odometry.stamp_ns
         self.odom_pub.publish(make_odometry(odometry.stamp_ns, odometry.pose, odometry.twist_body))
+        self._publish_truth(tick_ns)  # after the odometry: for the log only, off the loop's path
 
     def _publish_truth(self, stamp_ns: int) -> None:
         truth = self.base.truth()

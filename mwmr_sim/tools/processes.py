@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from mwmr_control.share import dds_profile_env
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -28,7 +30,9 @@ def private_ros_env(domain_id: int | None = None) -> dict[str, str]:
 
     ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` keeps discovery on this machine
     and a private ``ROS_DOMAIN_ID`` (from the process id unless given) keeps
-    it apart from other runs on this machine.
+    it apart from other runs on this machine. The shipped Fast DDS profile
+    (``config/dds/fastdds_discovery.xml``, discovery timing only) applies
+    unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` names another.
     """
     env = dict(os.environ)
     if domain_id is None:
@@ -39,7 +43,7 @@ def private_ros_env(domain_id: int | None = None) -> dict[str, str]:
     env.pop("ROS_STATIC_PEERS", None)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
-    return env
+    return dds_profile_env(env)  # all participants found within ~1 s, not 3.5 s (config/dds)
 
 
 @dataclass
