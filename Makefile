@@ -20,8 +20,10 @@ experiment-case2: setup
 bench:
 	scripts/setup.sh bench
 	.venv/bin/python benchmarks/bench_control_step.py
+	.venv/bin/python benchmarks/bench_step_speed.py
 	.venv/bin/python benchmarks/bench_peers.py
-	.venv/bin/python benchmarks/bench_ros_pipeline.py
+	.venv/bin/python benchmarks/bench_latency.py --lockstep
+	.venv/bin/python benchmarks/bench_latency.py --stages --blocks 2
 	.venv/bin/python benchmarks/bench_recorder.py
 
 clean:

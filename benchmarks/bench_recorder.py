@@ -4,7 +4,7 @@ A publisher process sends N Odometry messages at a fixed rate (reliable,
 keep-last 2000); the recorder writes them to MCAP; the file is counted. The
 rate is raised until messages are lost. Prints figures; asserts nothing.
 The recorder's CPU share with the four-node system at 10 Hz is printed by
-``bench_ros_pipeline.py``.
+``bench_latency.py``.
 """
 
 from __future__ import annotations

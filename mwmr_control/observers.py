@@ -67,6 +67,19 @@ def saturation(s: np.ndarray, boundary_layer: float) -> np.ndarray:
     return np.clip(s / boundary_layer, -1.0, 1.0)
 
 
+def _pow(base: float, exponent: float) -> float:
+    """``base ** exponent`` for ``base >= 0``, ``exponent > 0``; inf on overflow (as numpy's power)."""
+    try:
+        return math.pow(base, exponent)
+    except OverflowError:
+        return math.inf
+
+
+def _sign(x: float) -> float:
+    """numpy's ``sign`` for a finite float: -1, 0 or 1."""
+    return (x > 0.0) - (x < 0.0)
+
+
 def signed_power(x: np.ndarray, exponent: float | np.ndarray) -> np.ndarray:
     """Sign-keeping power ``|x|^p sgn(x)`` (needed by ATSMDO with m/n = 2)."""
     return np.sign(x) * np.power(np.minimum(np.abs(x), _ABS_CAP), exponent)
@@ -525,18 +538,30 @@ class AvpsmoObserver(DisturbanceObserver):
         return lambda1, lambda2
 
     def _law(self, s: np.ndarray, sample_time_s: float) -> np.ndarray:
+        """Eqs. (35)-(37) per axis on Python floats: the same arithmetic as :meth:`powers` and numpy, ~10x cheaper
+        for three axes (numpy's per-call overhead dominated the observer step). Axis by axis:
+
+        ``a = min(|s|, cap)``, ``sat = clip(s / chi, -1, 1)``, ``lambda1, lambda2`` of eq. (36), then the
+        adaptive laws (37) over one sample (forward Euler) and ``L = K1 s + (K2 + K3 a^l1 + K4 a^l2) sat``.
+        """
         c = self.config
-        a = np.minimum(np.abs(s), _ABS_CAP)
-        sat = saturation(s, c.boundary_layer)
-        lambda1, lambda2 = self.powers(s)
-        with np.errstate(over="ignore"):  # an overflow gives inf, which the divergence check then restarts
-            pow1, pow2 = np.power(a, lambda1), np.power(a, lambda2)
-        # Adaptive laws (37), forward Euler over one sample.
-        self.k1 = self.k1 + sample_time_s * np.asarray(c.xi) * s * s
-        self.k2 = self.k2 + sample_time_s * np.asarray(c.varsigma) * s * sat
-        self.k3 = self.k3 + sample_time_s * np.asarray(c.kappa) * pow1 * a
-        self.k4 = self.k4 + sample_time_s * np.asarray(c.sigma) * pow2 * a
-        return self.k1 * s + (self.k2 + self.k3 * pow1 + self.k4 * pow2) * sat
+        dt = sample_time_s
+        k1, k2, k3, k4, law = [], [], [], [], []
+        for i, si in enumerate(s.tolist()):
+            a = min(abs(si), _ABS_CAP)
+            sat = min(max(si / c.boundary_layer, -1.0), 1.0)
+            lambda1 = c.eta1 * math.tanh(_pow(a, c.delta)) * a + c.eta2
+            lambda2 = 0.5 * (c.eta3 + 1.0) + 0.5 * (c.eta3 - 1.0) * _sign(a - 1.0)
+            pow1, pow2 = _pow(a, lambda1), _pow(a, lambda2)  # an overflow gives inf: the divergence check restarts
+            g1 = float(self.k1[i]) + dt * c.xi[i] * si * si
+            g2 = float(self.k2[i]) + dt * c.varsigma[i] * si * sat
+            g3 = float(self.k3[i]) + dt * c.kappa[i] * pow1 * a
+            g4 = float(self.k4[i]) + dt * c.sigma[i] * pow2 * a
+            k1.append(g1), k2.append(g2), k3.append(g3), k4.append(g4)
+            law.append(g1 * si + (g2 + g3 * pow1 + g4 * pow2) * sat)
+        # New arrays every step (never in place): _law_state's saved ones stay intact.
+        self.k1, self.k2, self.k3, self.k4 = np.array(k1), np.array(k2), np.array(k3), np.array(k4)
+        return np.array(law)
 
     def _law_state(self) -> tuple[np.ndarray, ...]:
         return self.k1, self.k2, self.k3, self.k4

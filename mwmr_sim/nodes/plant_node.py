@@ -224,6 +224,9 @@ class PlantNode(ExplainedParameters, Node):
                 self._publish_sample(sample, now - period_ns)
         self.base.step_sample(self._command)
         self._samples_done += 1
+        # The sample exists once the integration is computed: stamp it then (a real sensor publishes
+        # right after measuring), so the integration's compute time is not counted as sensor delay.
+        now = self.get_clock().now().nanoseconds
         for queued in self.base.sensor.drain():  # measured now; each waits for its own delay
             self._outbox.append((now + (queued.delivery_ns - queued.stamp_ns), queued, now))
         self._deliver_due()
