@@ -294,11 +294,13 @@ class DisturbanceObserver(ABC):
         self.config = config if config is not None else self.config_type()
         self.params = params
         self._jr = wheel_to_body_jacobian(params)
+        self._jr_rows = tuple(tuple(row) for row in self._jr.tolist())  # (3, 4) as floats for update()
         self.resets = 0
         self.estimate_rejections = 0
         self.gain_limitations = 0
         self.last_event: str | None = None
         self.estimate_cap = self._estimate_cap()
+        self._estimate_cap_list = self.estimate_cap.tolist()
         self.reset()
 
     def _estimate_cap(self) -> np.ndarray:
@@ -353,39 +355,51 @@ class DisturbanceObserver(ABC):
                 return self._reject_input()
             self.reset(pose)
             return self.estimate_body.copy()
-        if not (np.isfinite(pose).all() and np.isfinite(wheels).all() and sample_time_s > 0.0
+        # Python floats on the way (three axes: numpy's per-call overhead was most of the step's cost).
+        p, w = pose.tolist(), wheels.tolist()
+        if not (all(map(math.isfinite, p)) and all(map(math.isfinite, w)) and sample_time_s > 0.0
                 and math.isfinite(sample_time_s)):
             return self._reject_input()
         c = self.config
         dt = sample_time_s
         if getattr(c, "pose_filter_time_constant_s", 0.0) > 0.0:
-            measured, innovation = self._prefilter(pose, wheels, dt)
+            filtered, innovation = self._prefilter(pose, wheels, dt)
+            m = filtered.tolist()
         else:
-            measured, innovation = pose, None
-        phi_mid = self._phi_prev + 0.5 * wrap_angle(measured[2] - self._phi_prev)
-        kinematic = rotation(phi_mid) @ (self._jr @ wheels)
-        z_hat = self._z_hat + dt * (kinematic + self._correction)
-        s = measured - z_hat
-        s[2] = wrap_angle(s[2])
+            m, innovation = p, None
+        # z_hat propagates with the wheels' twist, rotated at the mid-sample heading, plus L(s).
+        phi_mid = self._phi_prev + 0.5 * wrap_angle(m[2] - self._phi_prev)
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = self._jr_rows
+        vx = a0 * w[0] + a1 * w[1] + a2 * w[2] + a3 * w[3]
+        vy = b0 * w[0] + b1 * w[1] + b2 * w[2] + b3 * w[3]
+        wz = c0 * w[0] + c1 * w[1] + c2 * w[2] + c3 * w[3]
+        cos_mid, sin_mid = math.cos(phi_mid), math.sin(phi_mid)
+        z, corr = self._z_hat.tolist(), self._correction.tolist()
+        z0 = z[0] + dt * ((cos_mid * vx - sin_mid * vy) + corr[0])
+        z1 = z[1] + dt * ((sin_mid * vx + cos_mid * vy) + corr[1])
+        z2 = z[2] + dt * (wz + corr[2])
+        s = np.array([m[0] - z0, m[1] - z1, wrap_angle(m[2] - z2)])
         if innovation is None:
             innovation = s
         if self._is_jump(innovation):
             return self._reanchor(pose)
         # Keep z_hat's heading next to the measurement (no 2 pi offsets).
-        z_hat[2] = measured[2] - s[2]
-        self._z_hat = z_hat
+        self._z_hat = np.array([z0, z1, m[2] - float(s[2])])
         self.sliding_variable = s
         saved = self._law_state()
         correction = self._law(s, dt)
         correction = self._limit_gain(s, correction, dt, saved)
-        if not (np.isfinite(correction).all() and self._law_finite()):
+        law = correction.tolist()
+        if not (all(map(math.isfinite, law)) and self._law_finite()):
             return self._restart(pose, EVENT_RESET_DIVERGENCE)
-        self._phi_prev = float(measured[2])
-        estimate = rotation(measured[2]).T @ correction
-        if (np.abs(estimate) > self.estimate_cap).any():
+        self._phi_prev = float(m[2])
+        cos_m, sin_m = math.cos(m[2]), math.sin(m[2])
+        body = (cos_m * law[0] + sin_m * law[1], -sin_m * law[0] + cos_m * law[1], law[2])  # D(phi)^T L
+        estimate = np.array(body)
+        if any(abs(v) > cap for v, cap in zip(body, self._estimate_cap_list)):
             estimate = np.clip(estimate, -self.estimate_cap, self.estimate_cap)
             # The propagation uses the capped value too, so z_hat cannot run away behind the cap.
-            correction = rotation(measured[2]) @ estimate
+            correction = rotation(m[2]) @ estimate
             self._on_capped()
             self.estimate_rejections += 1
             self.last_event = EVENT_ESTIMATE_CAPPED
@@ -429,10 +443,11 @@ class DisturbanceObserver(ABC):
         limit = getattr(self.config, "max_loop_gain", 0.0)
         if limit <= 0.0 or not self.gain_limited_law:
             return correction
-        bound = (limit / dt) * np.abs(s)
-        over = np.abs(correction) > bound
-        if not over.any():
+        scale = limit / dt
+        if not any(abs(li) > scale * abs(si) for li, si in zip(correction.tolist(), s.tolist())):
             return correction
+        bound = scale * np.abs(s)
+        over = np.abs(correction) > bound
         self._restore_law_state(saved)
         self.gain_limitations += 1
         self.last_event = EVENT_GAIN_LIMITED
@@ -572,7 +587,8 @@ class AvpsmoObserver(DisturbanceObserver):
 
     def _law_finite(self) -> bool:
         # Gains only grow from positive values: their sum is finite exactly when each is.
-        return bool(np.isfinite(self.k1 + self.k2 + self.k3 + self.k4).all())
+        return math.isfinite(sum(self.k1.tolist()) + sum(self.k2.tolist()) + sum(self.k3.tolist())
+                             + sum(self.k4.tolist()))
 
     def gains(self) -> dict[str, list[float]]:
         return {"k1": self.k1.tolist(), "k2": self.k2.tolist(), "k3": self.k3.tolist(), "k4": self.k4.tolist()}
