@@ -174,7 +174,7 @@ def main() -> int:
     steps, osqp, captured = time_control_steps(args.repeats)
     print(f"control step (observer + MPC + compensation), {len(steps)} steps:")
     print(f"  median {statistics.median(steps) * 1e3:.3f} ms, p99 {percentile(steps, 99) * 1e3:.3f} ms "
-          f"(target: median <= 0.3 ms)")
+          f"(target: median <= 0.12 ms)")
     print(f"  OSQP's own solve time: median {statistics.median(osqp) * 1e3:.4f} ms, p99 "
           f"{percentile(osqp, 99) * 1e3:.4f} ms")
     comparison = cvxpy_comparison(captured)
@@ -192,7 +192,7 @@ def print_realistic_ratio() -> None:
     nominal, realistic = realistic_against_nominal()
     mean = statistics.mean(nominal)
     print(f"case-2 Monte Carlo, 180 runs x 1600 steps on {os.cpu_count()} processes: {nominal[0]:.1f} s and "
-          f"{nominal[1]:.1f} s wall (target <= 60 s)")
+          f"{nominal[1]:.1f} s wall (target <= 30 s)")
     print(f"realistic case-2 Monte Carlo, same size, between them: {realistic:.1f} s wall, {realistic / mean:.2f}x "
           f"the mean nominal (target <= 1.5x)")
     totals = interleaved_monte_carlo(os.cpu_count() or 1)

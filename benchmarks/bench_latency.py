@@ -141,13 +141,18 @@ def stop(processes: dict[str, subprocess.Popen]) -> None:
 
 
 def measure(blocks: int, block_s: float, domain: int, echo_domain: int, log_dir: Path,
-            modules: dict[str, str] = MODULES, nice: dict[str, int] | None = None, stages: bool = False) -> dict:
+            modules: dict[str, str] = MODULES, nice: dict[str, int] | None = None, stages: bool = False,
+            recorder_niceness: int = REALTIME_RECORDER_NICENESS) -> dict:
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
-    from mwmr_control.share import dds_profile_env
+    try:
+        from mwmr_control.share import dds_profile_env
+    except ImportError:  # measuring a version of the package from before the profile (PYTHONPATH=old checkout)
+        def dds_profile_env(env: dict[str, str]) -> dict[str, str]:
+            return env
 
     # As mwmr sim: the shipped Fast DDS discovery-timing profile, localhost only (the probes here too).
     os.environ.update(dds_profile_env(dict(os.environ)))
@@ -162,8 +167,9 @@ def measure(blocks: int, block_s: float, domain: int, echo_domain: int, log_dir:
         for name, module in modules.items():
             args = [sys.executable, "-m", module, "--ros-args", "-p", "lockstep:=false"]
             if name == "recorder_node":
-                args = [sys.executable, "-m", module, "--ros-args", "-p", f"output:={log_dir / 'bench.mcap'}",
-                        "-p", f"niceness:={REALTIME_RECORDER_NICENESS}"]  # as mwmr sim --realtime
+                args = [sys.executable, "-m", module, "--ros-args", "-p", f"output:={log_dir / 'bench.mcap'}"]
+                if recorder_niceness:  # as mwmr sim --realtime
+                    args += ["-p", f"niceness:={recorder_niceness}"]
             log = open(log_dir / f"{name}.log", "w")
             logs.append(log)
             processes[name] = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT,
@@ -390,6 +396,8 @@ def main() -> int:
     parser.add_argument("--module", action="append", default=[], metavar="NODE=MODULE",
                         help="run NODE (e.g. mpc_node) from another module, to compare a candidate implementation")
     parser.add_argument("--logs", type=Path, default=None, help="keep the node logs here")
+    parser.add_argument("--recorder-niceness", type=int, default=REALTIME_RECORDER_NICENESS,
+                        help="the recorder's niceness parameter (0: not passed, e.g. for code before it existed)")
     parser.add_argument("--stages", action="store_true",
                         help="also split the pipeline latency: odometry stamp -> /odom at this probe (plant tick + "
                              "one hop), the MPC's own step (mpc/status step_time_ms), the rest (the MPC callback "
@@ -425,7 +433,8 @@ def main() -> int:
         nice[node] = int(step)
     if nice:
         print("lowered priority: " + ", ".join(f"{n} by {v}" for n, v in nice.items()))
-    r = measure(args.blocks, args.block_s, args.domain, args.domain + 1, log_dir, modules, nice, args.stages)
+    r = measure(args.blocks, args.block_s, args.domain, args.domain + 1, log_dir, modules, nice, args.stages,
+                args.recorder_niceness)
     f, p = r["floor"], r["pipeline"]
     fm, f99 = statistics.median(f), percentile(f, 99)
     pm, p99 = statistics.median(p), percentile(p, 99)
