@@ -32,7 +32,7 @@ import numpy as np
 
 from mwmr_control import reasons as R
 from mwmr_control.encoders import EncoderHistory
-from mwmr_control.frames import NS_PER_S, yaw_to_quaternion
+from mwmr_control.frames import yaw_to_quaternion
 from mwmr_control.input_gate import GateConfig, InputGate, OdometrySample
 from mwmr_control.observers import make_observer
 from mwmr_control.stepping import ObserverStepper
