@@ -99,6 +99,20 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.02)
         return predicate()
 
+    def call(self, client, request, attempts: int = 3, timeout_s: float = 5.0):
+        """An idempotent service call, asked again when no answer comes within ``timeout_s``.
+
+        Just after discovery the server's response writer may not have matched this client's
+        response reader yet (``service_is_ready`` sees only the client's side), and the answer is
+        lost: a DDS race that ``ros2 param set`` shows too. Only for calls that may be repeated.
+        """
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if self.spin_until(future.done, timeout_s):
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f"no answer from {client.srv_name} in {attempts} x {timeout_s} s")
+
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:

@@ -212,8 +212,7 @@ def test_emergency_stop_stops_within_a_period_and_needs_an_explicit_enable(campa
     assert set(world.reasons_since(time.monotonic() - 0.8)) == {"emergency_stop"}
     client = probe.node.create_client(SetBool, "/mpc_node/enable")
     assert probe.spin_until(client.service_is_ready, 10.0)
-    future = client.call_async(SetBool.Request(data=True))
-    assert probe.spin_until(future.done, 5.0) and future.result().success
+    assert probe.call(client, SetBool.Request(data=True)).success
     assert tracking_again_within(world) <= 1.0
 
 
@@ -224,9 +223,8 @@ def set_parameter(probe, name, value):
     client = probe.node.create_client(SetParameters, "/mpc_node/set_parameters")
     assert probe.spin_until(client.service_is_ready, 10.0)
     kind = Parameter.Type.DOUBLE if isinstance(value, float) else Parameter.Type.STRING
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(name, kind, value).to_parameter_msg()]))
-    assert probe.spin_until(future.done, 5.0)
-    return future.result().results[0]
+    return probe.call(client, SetParameters.Request(parameters=[Parameter(name, kind, value).to_parameter_msg()])) \
+        .results[0]
 
 
 @pytest.mark.parametrize("name", ["odom_timeout_s", "reference_timeout_s", "estimate_timeout_s"])

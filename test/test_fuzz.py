@@ -188,8 +188,7 @@ def test_fuzzing_every_input_never_drives_the_wheels_wrong(node_processes, probe
     client = probe.node.create_client(SetBool, "/mpc_node/enable")
     assert probe.spin_until(client.service_is_ready, 10.0)
     probe.spin_for(0.5)  # let queued fuzz drain
-    future = client.call_async(SetBool.Request(data=True))
-    assert probe.spin_until(future.done, 10.0)
+    probe.call(client, SetBool.Request(data=True))
     clean = time.monotonic()
     assert probe.spin_until(lambda: any(s["reason"] == "ok" for s in world.statuses if s["received_s"] > clean), 1.5), \
         world.statuses[-10:]

@@ -48,6 +48,7 @@ def test_colcon_build_installs_the_ament_layout(colcon_install):
     for name in NODES:
         assert (share / "config" / f"{name}.yaml").exists()
     assert (share / "config" / "scenarios" / "rectangle.yaml").exists()
+    assert (share / "config" / "dds" / "fastdds_discovery.xml").exists()
     assert (share / "launch" / "mwmr_sim.launch.py").exists()
     assert (colcon_install / "mwmr_control" / "share" / "ament_index" / "resource_index" / "packages" /
             "mwmr_control").exists()
@@ -101,10 +102,11 @@ def test_installed_package_finds_its_scenarios_and_config_outside_the_source_tre
     lib = colcon_install / "mwmr_control" / "lib" / "mwmr_control"
     env = installed_env(colcon_install, next_domain_id())
     where = subprocess.run([sys.executable, "-c", "import mwmr_control, mwmr_control.share as s; "
-                            "print(mwmr_control.__file__); print(s.known_scenarios())"],
+                            "print(mwmr_control.__file__); print(s.known_scenarios()); print(s.dds_profile_path())"],
                            capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
     assert str(colcon_install) in where.stdout.splitlines()[0], where.stdout  # the installed copy, not the checkout
     assert "rectangle" in where.stdout and "s_shape" in where.stdout
+    assert where.stdout.splitlines()[2].endswith("config/dds/fastdds_discovery.xml"), where.stdout
     for node in ("plant_node", "reference_node"):
         proc = subprocess.Popen([str(lib / node)], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True)

@@ -128,10 +128,13 @@ def test_mpc_runs_uncompensated_without_estimate_and_says_so(node_processes, pro
     peers = ScriptedPeers(probe)
     peers.send_estimate = False
     assert probe.spin_until(peers.matched, 30.0)
-    assert probe.spin_until(lambda: len(peers.diagnostics) >= 5, 20.0)
-    mpc_diags = [d for d in peers.diagnostics if d["name"] == "mpc_node: step" and "compensation" in d]
-    assert mpc_diags and all(d["compensation"] == "off" for d in mpc_diags)
-    assert any("WITHOUT compensation" in d["message"] for d in mpc_diags)
+
+    def steps() -> list[dict]:
+        return [d for d in peers.diagnostics if d["name"] == "mpc_node: step" and "compensation" in d]
+
+    # The first steps may still wait for the reference (discovery order); then it tracks, uncompensated.
+    assert probe.spin_until(lambda: sum("WITHOUT compensation" in d["message"] for d in steps()) >= 5, 20.0)
+    assert all(d["compensation"] == "off" for d in steps())
 
 
 def test_invalid_parameter_file_refuses_to_start_naming_the_parameter(tmp_path, node_processes):
@@ -158,9 +161,7 @@ def test_live_parameter_changes_are_validated(node_processes, probe_factory):
     def set_double(name, value):
         request = SetParameters.Request(parameters=[ParameterMsg(
             name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-        future = client.call_async(request)
-        assert probe.spin_until(future.done, 10.0)
-        return future.result().results[0]
+        return probe.call(client, request).results[0]
 
     nan = set_double("limits.max_wheel_speed_rad_s", float("nan"))
     assert not nan.successful and "max_wheel_speed_rad_s" in nan.reason

@@ -73,9 +73,7 @@ def test_every_parameter_is_described_from_the_schema_and_refused_outside_its_ra
 
     def call(client, request):
         assert probe.spin_until(client.service_is_ready, 30.0)
-        future = client.call_async(request)
-        assert probe.spin_until(future.done, 15.0)
-        return future.result()
+        return probe.call(client, request)  # list/describe/get: safe to ask again
 
     for node, schema in NODE_SCHEMAS.items():
         specs = {name: spec for name, spec, _ in schema.parameters()}
@@ -116,9 +114,8 @@ def test_live_settable_parameters_accept_a_valid_value_and_refuse_nan(all_nodes,
 
     def set_one(name, value):
         kind = Parameter.Type.DOUBLE if isinstance(value, float) else Parameter.Type.DOUBLE_ARRAY
-        future = setter.call_async(SetParameters.Request(parameters=[Parameter(name, kind, value).to_parameter_msg()]))
-        assert probe.spin_until(future.done, 15.0)
-        return future.result().results[0]
+        return probe.call(setter, SetParameters.Request(parameters=[Parameter(name, kind, value).to_parameter_msg()])) \
+            .results[0]
 
     for name in ("odom_timeout_s", "reference_timeout_s", "estimate_timeout_s", "limits.max_wheel_speed_rad_s"):
         for bad in (float("nan"), float("inf"), -1.0, 0.0):
