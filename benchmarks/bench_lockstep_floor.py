@@ -23,7 +23,7 @@ from geometry_msgs.msg import TwistStamped
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from geometry_msgs.msg import Transform, Twist
 from rosgraph_msgs.msg import Clock
-ap = argparse.ArgumentParser(); ap.add_argument("role", nargs="?", default="main"); ap.add_argument("--steps", type=int, default=1600)
+ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0]); ap.add_argument("role", nargs="?", default="main"); ap.add_argument("--steps", type=int, default=1600)
 ap.add_argument("--recorder", action="store_true"); ap.add_argument("--clock", action="store_true"); ap.add_argument("--qos", default="reliable_tl")
 ap.add_argument("--executor", default="events")
 a = ap.parse_args()
