@@ -53,7 +53,7 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
     reason = "shutdown requested"
     try:
         node = factory()
-        executor = make_ros_executor()
+        executor = make_ros_executor(node)
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
@@ -93,20 +93,38 @@ def run_node(name: str, factory: Callable[[], Node], argv: list[str] | None = No
 EXECUTOR_ENV = "MWMR_EXECUTOR"
 
 
-def make_ros_executor():
-    """rclpy's EventsExecutor (C++ event queue), or the SingleThreadedExecutor with ``MWMR_EXECUTOR=single``.
+def make_ros_executor(node: Node | None = None):
+    """rclpy's EventsExecutor (C++ event queue), or the SingleThreadedExecutor where that one is needed.
 
     Why: the SingleThreadedExecutor rebuilds its wait set in Python on every
     wake-up; per lockstep period that cost 4.3-7 ms against 0.12 ms of control
     work (benchmarks/bench_latency.py, README "Speed"). The EventsExecutor
     dispatches from a C++ queue: lockstep 11.1 s -> 7.3 s for the 160 s
     rectangle, same trajectory.
+
+    The SingleThreadedExecutor is used with ``MWMR_EXECUTOR=single``, and for
+    a ``node`` that runs on sim time (``use_sim_time``) with a timer on the
+    ROS clock (real-time mode under Gazebo or ``mwmr replay --clock``): a
+    precaution, since that mode needs no speed. Seen once: rclpy's
+    experimental EventsExecutor, spinning a node that published /clock itself
+    at ~200x real time, fired a 0.1 s ROS-clock timer every 0.02 s of clock
+    time; across processes at 1x and 20x it kept time (test_sim_time.py, with
+    either executor). Lockstep nodes use sim time but only steady timers, so
+    they keep the EventsExecutor.
     """
-    if os.environ.get(EXECUTOR_ENV, "events") == "single":
+    if os.environ.get(EXECUTOR_ENV, "events") == "single" or (node is not None and _has_sim_time_timer(node)):
         return SingleThreadedExecutor()
     from rclpy.experimental import EventsExecutor
 
     return EventsExecutor()
+
+
+def _has_sim_time_timer(node: Node) -> bool:
+    """True when the node uses sim time and has a timer on its ROS clock."""
+    if not node.get_parameter("use_sim_time").value:
+        return False
+    return any(getattr(timer, "clock", None) is not None and timer.clock.clock_type == ClockType.ROS_TIME
+               for timer in node.timers)
 
 
 class _StopFlag(threading.Event):
