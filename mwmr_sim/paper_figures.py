@@ -31,7 +31,7 @@ from mwmr_control.model import (COUPLING_DIRECTION, MecanumParams, body_to_wheel
                                 world_to_body)
 from mwmr_sim.batch import RunLog  # noqa: E402
 from mwmr_sim.metrics import tracking_error  # noqa: E402
-from mwmr_sim.plots import COLORS, LABELS  # noqa: E402
+from mwmr_sim.plots import COLORS, _label, _save  # noqa: E402
 
 WHEEL_NAMES = ("w1 front-left", "w2 front-right", "w3 rear-left", "w4 rear-right")
 
@@ -60,18 +60,6 @@ def reference_wheel_speeds(log: RunLog, params: MecanumParams) -> np.ndarray:
     jv = body_to_wheel_jacobian(params)
     twists = np.array([world_to_body(float(r[2]), r[3:6]) for r in log.reference])
     return twists @ jv.T
-
-
-def _label(name: str) -> str:
-    return LABELS.get(name, name)
-
-
-def _save(fig: plt.Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def plot_cumulative_iae(logs: Sequence[RunLog], sample_time_s: float, path: Path, title: str,
