@@ -1,4 +1,4 @@
-"""The in-place message writers produce exactly the messages of the plain constructors."""
+"""A reused in-place message writer produces exactly the messages of a fresh one, over calls and lengths."""
 
 from __future__ import annotations
 

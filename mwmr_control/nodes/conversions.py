@@ -153,28 +153,11 @@ def make_reference_trajectory(
     Point ``j`` has ``time_from_start = j T``, the pose in ``frame_id`` and the
     velocity in ``frame_id`` axes.
     """
-    msg = MultiDOFJointTrajectory()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.joint_names = [joint]
-    step_ns = int(round(sample_time_s * NS_PER_S))
-    for j, state in enumerate(np.asarray(horizon, dtype=float)):
-        point = MultiDOFJointTrajectoryPoint()
-        tf = Transform()
-        tf.translation.x, tf.translation.y = float(state[0]), float(state[1])
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = yaw_to_quaternion(float(state[2]))
-        vel = Twist()
-        vel.linear.x, vel.linear.y, vel.angular.z = float(state[3]), float(state[4]), float(state[5])
-        point.transforms = [tf]
-        point.velocities = [vel]
-        d = Duration(nanoseconds=j * step_ns).to_msg()
-        point.time_from_start = d
-        msg.points.append(point)
-    return msg
+    return ReferenceTrajectoryWriter(sample_time_s, frame_id, joint).fill(stamp_ns, horizon)
 
 
 class ReferenceTrajectoryWriter:
-    """Fills one reused MultiDOFJointTrajectory in place: what :func:`make_reference_trajectory` builds, cheaper.
+    """Fills one reused MultiDOFJointTrajectory in place (:func:`make_reference_trajectory` is a fresh one).
 
     Building ~13 message objects per point for 11 points costs ~110 us per
     step; the reference node publishes one horizon per control period. Here
