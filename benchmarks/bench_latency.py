@@ -30,6 +30,7 @@ shipped Fast DDS profile. The floor echo is bare rclpy (SingleThreadedExecutor).
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import signal
@@ -41,7 +42,8 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-REALTIME_RECORDER_NICENESS = 10  # mwmr_sim.tools.sim.REALTIME_RECORDER_NICENESS (not imported: no rclpy here yet)
+# As mwmr sim --realtime; 0 (not passed) when measuring a version of the package from before the parameter.
+REALTIME_RECORDER_NICENESS = getattr(importlib.import_module("mwmr_sim.tools.sim"), "REALTIME_RECORDER_NICENESS", 0)
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 JOINTS = ["front_left_wheel_joint", "front_right_wheel_joint", "rear_left_wheel_joint", "rear_right_wheel_joint"]
 MODULES = {
@@ -397,7 +399,7 @@ def main() -> int:
                         help="run NODE (e.g. mpc_node) from another module, to compare a candidate implementation")
     parser.add_argument("--logs", type=Path, default=None, help="keep the node logs here")
     parser.add_argument("--recorder-niceness", type=int, default=REALTIME_RECORDER_NICENESS,
-                        help="the recorder's niceness parameter (0: not passed, e.g. for code before it existed)")
+                        help="the recorder's niceness parameter (0: not passed; the default is mwmr sim --realtime's)")
     parser.add_argument("--stages", action="store_true",
                         help="also split the pipeline latency: odometry stamp -> /odom at this probe (plant tick + "
                              "one hop), the MPC's own step (mpc/status step_time_ms), the rest (the MPC callback "
