@@ -94,6 +94,8 @@ class TrackingController:
         self._jr_rows = self.mpc.dynamics.jr.tolist()
         self.nominal_wheel_speeds = np.zeros(4)
         self.last_command = np.zeros(4)
+        self._repeated_s = 0.0  # time answered by repeat() since the last step() [s]
+        self._braking = False  # the last command was a brake (repeat() goes on braking)
 
     @property
     def horizon_length(self) -> int:
@@ -105,6 +107,8 @@ class TrackingController:
         self.mpc.reset()
         self.nominal_wheel_speeds = np.zeros(4)
         self.last_command = np.zeros(4)
+        self._repeated_s = 0.0
+        self._braking = False
 
     def state(self, pose: np.ndarray) -> np.ndarray:
         """MPC state (6,): measured pose and the nominal world velocity ``D(phi) J_r w_nom``."""
@@ -150,6 +154,7 @@ class TrackingController:
         """
         t = self.sample_time_s
         elapsed = t if elapsed_s is None else float(elapsed_s)
+        self._repeated_s = 0.0
         previous = np.asarray(self.nominal_wheel_speeds, dtype=float).tolist()
         result = self.mpc.step_values(self._state_values(pose, previous), reference, self.nominal_wheel_speeds)
         if not result.solved:
@@ -172,6 +177,7 @@ class TrackingController:
         nominal = project_wheel_values(nominal)
         self.nominal_wheel_speeds = np.array(nominal)
         self.last_command = np.array(command)
+        self._braking = False
         return TrackerOutput(
             wheel_command=self.last_command,
             reason=R.OK if compensated else R.UNCOMPENSATED,
@@ -194,7 +200,32 @@ class TrackingController:
         self.mpc.reset()
         self.nominal_wheel_speeds = command.copy()
         self.last_command = command
+        self._braking = True
         return TrackerOutput(command, reason, command.copy(), np.zeros(4), False, mpc_result)
+
+    def repeat(self, elapsed_s: float, limit_s: float, compensated: bool) -> TrackerOutput:
+        """A period without a new odometry sample (delay of T or more): the last command again, for at most ``limit_s``.
+
+        Beyond ``limit_s`` of repeats since the last :meth:`step` the base brakes
+        as on stale odometry (``odom_stale``), so a sensor that stops delivering
+        cannot keep the wheels turning; a brake in progress goes on braking.
+
+        Parameters
+        ----------
+        elapsed_s : float
+            The period answered [s].
+        limit_s : float
+            The odometry timeout [s].
+        compensated : bool
+            Whether the repeated command carried an estimate (reported only).
+        """
+        self._repeated_s += elapsed_s
+        if self._repeated_s > limit_s:
+            return self.brake(elapsed_s, R.ODOM_STALE)
+        if self._braking:
+            return self.brake(elapsed_s, R.REPEATED_SAMPLE)
+        return TrackerOutput(self.last_command.copy(), R.REPEATED_SAMPLE, self.nominal_wheel_speeds.copy(),
+                             np.zeros(4), compensated, None)
 
     def set_limits(self, limits: WheelLimits) -> None:
         """New wheel limits apply at the next command (a lowered speed limit at once)."""

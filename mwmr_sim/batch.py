@@ -36,7 +36,7 @@ from mwmr_control.frames import yaw_to_quaternion
 from mwmr_control.input_gate import GateConfig, InputGate, OdometrySample
 from mwmr_control.observers import make_observer
 from mwmr_control.stepping import ObserverStepper
-from mwmr_control.tracker import TrackerOutput, TrackingController
+from mwmr_control.tracker import TrackingController
 from mwmr_control.validation import require_choice
 from mwmr_sim.scenario import Scenario
 from mwmr_sim.simulated_base import SimulatedBase
@@ -107,9 +107,6 @@ class RunLog:
     tracker_reasons: dict[str, int] = field(default_factory=dict)
 
 
-#: Reason of a period in which no new odometry was delivered (delay >= T): the last command is repeated.
-REPEATED_SAMPLE = "repeated_sample"
-
 
 def odometry_sample_of(sample) -> OdometrySample:
     """A simulated measurement as the input gate sees an Odometry message (frames odom / base_link)."""
@@ -169,7 +166,7 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
         wheel_input = applied
         reason = None  # set when this period brakes or repeats instead of tracking
         if sample.stamp_ns == previous_stamp:
-            reason = REPEATED_SAMPLE  # nothing new delivered: the last command again, as mpc_node does
+            reason = R.REPEATED_SAMPLE  # nothing new delivered: the last command again, as mpc_node does
         else:
             # The same gate as the nodes: a refused pose brakes (a jump that stays is a new track).
             verdict = gate.judge_odometry(odometry_sample_of(sample), None)
@@ -196,9 +193,8 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
         # k T and stamp / 1e9 differ by ~1e-14 s; the paper's loop keeps k T.
         horizon = scenario.reference.horizon(k * t_s if on_tick else sample.time_s, np_, t_s)
         usable = observer_name != "none" and gate.judge_estimate_value(estimate).accepted
-        if reason == REPEATED_SAMPLE:
-            out = TrackerOutput(tracker.last_command.copy(), REPEATED_SAMPLE, tracker.nominal_wheel_speeds.copy(),
-                                np.zeros(4), usable, None)
+        if reason == R.REPEATED_SAMPLE:
+            out = tracker.repeat(t_s, gate.config.odom_timeout_s, usable)
         elif reason is not None:
             out = tracker.brake(t_s, reason)
         else:

@@ -258,6 +258,26 @@ def test_tracker_brakes_after_a_failed_solve_and_resumes():
     assert tracker.step(np.zeros(3), horizon, np.zeros(3)).reason == R.OK
 
 
+def test_repeated_samples_hold_the_command_at_most_the_odometry_timeout_then_brake_to_zero():
+    tracker = TrackingController(MpcConfig(), ROBOT, LIMITS)
+    horizon = np.zeros((6, 6))
+    horizon[:, 0], horizon[:, 3] = 0.1 * np.arange(6), 1.0
+    for _ in range(5):
+        moving = tracker.step(np.zeros(3), horizon, None).wheel_command.copy()
+    held = [tracker.repeat(0.1, 0.5, False) for _ in range(5)]  # 0.5 s of repeats: the command held
+    assert all(h.reason == R.REPEATED_SAMPLE and np.array_equal(h.wheel_command, moving) for h in held)
+    outs = [tracker.repeat(0.1, 0.5, False) for _ in range(60)]  # the sensor never delivers again
+    assert outs[0].reason == R.ODOM_STALE and outs[0].braking
+    assert np.all(outs[-1].wheel_command == 0.0)
+    # A brake in progress goes on braking through repeats.
+    tracker.step(np.zeros(3), horizon, None)
+    for _ in range(5):
+        moving = tracker.step(np.zeros(3), horizon, None).wheel_command.copy()
+    braked = tracker.brake(0.1, R.REFERENCE_STALE).wheel_command.copy()
+    again = tracker.repeat(0.1, 0.5, False)
+    assert np.max(np.abs(again.wheel_command)) < np.max(np.abs(braked)) < np.max(np.abs(moving))
+
+
 def test_every_reason_has_meaning_action_and_level():
     assert len(R.REASONS) > 40
     for code, info in R.REASONS.items():

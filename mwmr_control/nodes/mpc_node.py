@@ -273,7 +273,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             if verdict.reason == "odom_frozen" and self._last_sent is not None and \
                     sample.stamp_ns == self._last_sent[1] and self._active:
                 # Nothing new was delivered this period: the plant waits for an answer to the same sample.
-                self._publish_command(self.tracker.last_command, sample.stamp_ns)
+                self._answer_repeat(sample.stamp_ns)
                 return
             self._lockstep_put("odom", sample.stamp_ns, verdict.value if verdict.accepted else _REJECTED,
                                verdict.reason)
@@ -293,6 +293,22 @@ class MpcNode(ExplainedParameters, LifecycleNode):
                 (self.sample_time_s - 0.5 * self._odom_period_s) * NS_PER_S:
             return  # odometry faster than the control period: step on the sample nearest to T
         self._control(sample.stamp_ns, verdict.value, self._fresh_estimate())
+
+    def _answer_repeat(self, stamp_ns: int) -> None:
+        """Lockstep, the same sample again: the last command (as the batch runner), or a brake.
+
+        An emergency stop brakes; so does a run of repeats longer than the
+        odometry timeout (the tracker's rule).
+        """
+        if self._estop:
+            self._brake(R.EMERGENCY_STOP, stamp_ns)
+            return
+        out = self.tracker.repeat(self.sample_time_s, self.gate.config.odom_timeout_s,
+                                  self._fresh_estimate() is not None)
+        if out.reason == R.REPEATED_SAMPLE:  # the same sample answered again: the command only, as before
+            self._publish_command(out.wheel_command, stamp_ns)
+        else:
+            self._send(out, stamp_ns)
 
     def _update_odom_period(self, stamp_ns: int) -> None:
         """Exponential average of the accepted odometry intervals [s], at most T."""
