@@ -192,7 +192,7 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         solved=solved,
         measured_pose=odom.at(stamps, exact=False) if rows is truth else None,
         compensated=compensated,
-        non_finite_commands=int(np.count_nonzero(~np.isfinite(wheel_command).all(axis=1))),
+        non_finite_commands=0,  # a logged non-finite command is counted by run_metrics from wheel_command itself
         tracker_reasons=reasons,
     )
 
