@@ -30,6 +30,8 @@ from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported 
 #: History depth of the control loop's topics: real time keeps the newest few; lockstep must lose nothing
 #: even when a replayed log floods a node faster than it answers (a lost command stalls the loop).
 REALTIME_DEPTH, LOCKSTEP_DEPTH = 20, 500
+#: History depth of joint_states, publisher and subscriber (a driver publishes several per odometry sample).
+JOINT_STATES_DEPTH = 500
 
 
 def contract_qos(lockstep: bool, depth: int | None = None) -> QoSProfile:

@@ -34,7 +34,13 @@ from mwmr_control.compensation import WheelLimits
 from mwmr_control.encoders import EncoderHistory
 from mwmr_control.input_gate import GateConfig, InputGate
 from mwmr_control.model import MecanumParams
-from mwmr_control.nodes.conversions import contract_qos, make_twist_stamped, odometry_sample, wheel_sample
+from mwmr_control.nodes.conversions import (
+    JOINT_STATES_DEPTH,
+    contract_qos,
+    make_twist_stamped,
+    odometry_sample,
+    wheel_sample,
+)
 from mwmr_control.nodes.diagnostics import DiagnosticsReporter
 from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
@@ -42,9 +48,6 @@ from mwmr_control.nodes.runtime import run_node
 from mwmr_control.observers import OBSERVERS, make_observer
 from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
 
-
-#: Queue depth of the joint_states subscription (a driver publishes several per odometry sample).
-JOINT_STATES_DEPTH = 500
 
 
 class ObserverNode(ExplainedParameters, Node):

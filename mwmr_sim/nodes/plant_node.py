@@ -45,6 +45,7 @@ from std_msgs.msg import Empty
 
 from mwmr_control.model import body_to_wheel_jacobian
 from mwmr_control.nodes.conversions import (
+    JOINT_STATES_DEPTH,
     NS_PER_S,
     contract_qos,
     make_odometry,
@@ -68,7 +69,6 @@ from mwmr_sim.sensors import SensorSample
 from mwmr_sim.simulated_base import SimulatedBase
 
 
-JOINT_DEPTH = 200  # joint_states history depth: 4 s at 50 Hz (subscribers should keep as many)
 
 
 def make_wheel_joint_state(stamp_ns: int, names: list[str], positions: np.ndarray,
@@ -104,7 +104,7 @@ class PlantNode(ExplainedParameters, Node):
         self.odom_pub = self.create_publisher(Odometry, "odom", qos)
         # Several joint-state samples per period (lockstep: all at the tick): a deeper history, so a subscriber
         # that serves the odometry first cannot lose any under load.
-        self.joint_pub = self.create_publisher(JointState, "joint_states", contract_qos(self.lockstep, JOINT_DEPTH))
+        self.joint_pub = self.create_publisher(JointState, "joint_states", contract_qos(self.lockstep, JOINT_STATES_DEPTH))
         self.disturbance_pub = self.create_publisher(TwistStamped, "sim/disturbance", qos)
         self.truth_pub = self.create_publisher(Odometry, "sim/ground_truth", qos)
         self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
