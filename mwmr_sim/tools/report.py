@@ -18,11 +18,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mwmr_control.frames import NS_PER_S
-from mwmr_control.input_gate import GateConfig, InputGate
 from mwmr_control.observers import OBSERVERS, make_observer, observer_config
 from mwmr_control.share import load_yaml_mapping
-from mwmr_control.stepping import ObserverRunner, ObserverStepper
 from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import RunLog
 from mwmr_sim.log_decode import run_log_from_contents
@@ -30,6 +27,7 @@ from mwmr_sim.mcap_io import LogContents, LogError, open_log
 from mwmr_sim.metrics import format_table, run_metrics, summarize, write_run_csv
 from mwmr_sim.ros_yaml import parameters_for_node
 from mwmr_sim.scenario import Scenario, load_scenario, scenario_from_mapping
+from mwmr_sim.tuning import replay_observer
 
 
 def scenario_of(contents: LogContents, fallback: str | None) -> tuple[Scenario, str, int]:
@@ -59,15 +57,7 @@ def rerun_observer(log: RunLog, config_path: Path, scenario: Scenario) -> tuple[
     if name not in OBSERVERS:
         raise ConfigError(f"observer = {name!r} is invalid: allowed {', '.join(OBSERVERS)}")
     observer = make_observer(name, scenario.robot, observer_config(name, data.get(name) or {}))
-    gate = InputGate(GateConfig(), scenario.robot, scenario.limits)
-    runner = ObserverRunner(observer, ObserverStepper(), gate)
-    estimates = np.zeros((len(log.time_s), 3))
-    applied = np.zeros(4)
-    for k, t in enumerate(log.time_s):
-        _, estimate = runner.update(int(round(t * NS_PER_S)), log.pose[k], applied)
-        estimates[k] = estimate if estimate is not None else 0.0  # refused: the node published nothing
-        applied = log.wheel_command[k]
-    return name, estimates
+    return name, replay_observer(observer, scenario.robot, scenario.limits, log.time_s, log.pose, log.wheel_command)
 
 
 def build_parser() -> argparse.ArgumentParser:
