@@ -51,7 +51,8 @@ SHUTDOWN = _add("shutdown", "the node is leaving (SIGINT, SIGTERM, shutdown, dea
 EXCEPTION = _add("exception", "an unexpected exception in a callback", "brake to zero, message dropped, node keeps "
                  "running", "error")
 REPEATED_SAMPLE = _add("repeated_sample", "no new odometry was delivered this period (a delay of T or more)",
-                       "the last command again (lockstep and batch runs)", "warn")
+                       "the last command again, at most odom_timeout_s (then brake as odom_stale); a brake goes "
+                       "on braking (lockstep and batch runs)", "warn")
 ANOTHER_PUBLISHER = _add("another_publisher", "another node publishes on the wheel command topic", "warning in "
                          "diagnostics", "warn")
 RELOCALISED = _add("relocalised", "odometry jumped and then stayed consistent (e.g. a localisation correction)",
