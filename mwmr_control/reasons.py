@@ -86,8 +86,12 @@ for _kind in _INPUTS:
 
 ODOM_QUATERNION = _add("odom_quaternion", "odometry orientation is not a unit quaternion (norm off by more than "
                        "quaternion_norm_tolerance)", _INPUT_ACTIONS["odom"], "error")
+ODOM_MALFORMED = _add("odom_malformed", "odometry bytes that do not decode as nav_msgs/Odometry",
+                      _INPUT_ACTIONS["odom"], "error")
 ODOM_JUMP = _add("odom_jump", "odometry pose moved further than the base can in the elapsed time (plus "
                  "pose_jump_margin_m)", _INPUT_ACTIONS["odom"], "error")
+REFERENCE_MALFORMED = _add("reference_malformed", "reference bytes that do not decode as "
+                           "trajectory_msgs/MultiDOFJointTrajectory", _INPUT_ACTIONS["reference"], "error")
 REFERENCE_EMPTY = _add("reference_empty", "reference without points, or a point without a transform",
                        _INPUT_ACTIONS["reference"], "error")
 REFERENCE_QUATERNION = _add("reference_quaternion", "a reference orientation is not a unit quaternion",

@@ -20,9 +20,10 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from mwmr_control.frames import NS_PER_S  # noqa: F401 - re-exported for the nodes
-from mwmr_control.frames import quaternion_norm, quaternion_to_yaw, split_stamp, stamp_ns, yaw_to_quaternion
+from mwmr_control.frames import quaternion_to_yaw, split_stamp, stamp_ns, yaw_to_quaternion
 from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported for the nodes
+from mwmr_control.nodes.wire import build_reference_sample
 
 
 
@@ -75,35 +76,25 @@ def reference_sample(msg: MultiDOFJointTrajectory) -> ReferenceSample:
     """A MultiDOFJointTrajectory as the gate's sample: times from ``time_from_start``, states (N, 6).
 
     A point without a transform makes the sample incomplete (the gate refuses
-    it); velocities missing on every point are derived from the poses.
+    it); velocities missing on every point are derived from the poses. The
+    same rule as :func:`mwmr_control.nodes.wire.reference_from_cdr` (raw bytes).
     """
-    n = len(msg.points)
-    times = np.empty(n)
-    states = np.zeros((n, 6))
-    norms = np.ones(n)
-    complete = n > 0
-    have_velocity = True
-    for j, point in enumerate(msg.points):
+    times, transforms, velocities = [], [], []
+    for point in msg.points:
         d = point.time_from_start
-        times[j] = d.sec + d.nanosec * 1e-9
-        if not point.transforms:
-            complete = False
-            continue
-        tf = point.transforms[0]
-        r = tf.rotation
-        states[j, 0], states[j, 1] = tf.translation.x, tf.translation.y
-        states[j, 2] = quaternion_to_yaw(r.x, r.y, r.z, r.w)
-        norms[j] = quaternion_norm(r.x, r.y, r.z, r.w)
+        times.append(d.sec + d.nanosec * 1e-9)
+        if point.transforms:
+            tf = point.transforms[0]
+            t, r = tf.translation, tf.rotation
+            transforms.append((t.x, t.y, r.x, r.y, r.z, r.w))
+        else:
+            transforms.append(None)
         if point.velocities:
             v = point.velocities[0]
-            states[j, 3], states[j, 4], states[j, 5] = v.linear.x, v.linear.y, v.angular.z
+            velocities.append((v.linear.x, v.linear.y, v.angular.z))
         else:
-            have_velocity = False
-    if complete:
-        states[:, 2] = np.unwrap(states[:, 2])
-        if not have_velocity and n >= 2 and np.all(np.diff(times) > 0):
-            states[:, 3:] = np.gradient(states[:, :3], times, axis=0)
-    return ReferenceSample(stamp_to_ns(msg.header.stamp), msg.header.frame_id, times, states, norms, complete)
+            velocities.append(None)
+    return build_reference_sample(stamp_to_ns(msg.header.stamp), msg.header.frame_id, times, transforms, velocities)
 
 
 def estimate_sample(msg: TwistStamped) -> EstimateSample:

@@ -13,12 +13,13 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from mwmr_control.frames import NS_PER_S
 from mwmr_control.nodes.runtime import steady_timer
 from mwmr_control.reasons import level_of
 
@@ -44,10 +45,15 @@ class DiagnosticsReporter:
         ``DiagnosticStatus.hardware_id`` (the base this node drives).
     period_s : float
         Publishing period [s] (diagnostic_updater's default is 1 s).
+    stamp_source : callable returning int, optional
+        The header stamp [ns]; default the node's clock. Lockstep nodes pass
+        their newest sample stamp (they run without ``/clock``).
     """
 
-    def __init__(self, node: Node, hardware_id: str, period_s: float = 1.0) -> None:
+    def __init__(self, node: Node, hardware_id: str, period_s: float = 1.0,
+                 stamp_source: Callable[[], int] | None = None) -> None:
         self.node = node
+        self._stamp_source = stamp_source
         self.hardware_id = hardware_id
         self.prefix = node.get_name()
         self.reasons: Counter[str] = Counter()
@@ -86,7 +92,10 @@ class DiagnosticsReporter:
             self._arrivals.clear()
             self._window_start = now
         array = DiagnosticArray()
-        array.header.stamp = self.node.get_clock().now().to_msg()
+        if self._stamp_source is None:
+            array.header.stamp = self.node.get_clock().now().to_msg()
+        else:
+            array.header.stamp.sec, array.header.stamp.nanosec = divmod(self._stamp_source(), NS_PER_S)
         for task, state in self._tasks.items():
             status = DiagnosticStatus(level=LEVELS[state.level], name=f"{self.prefix}: {task}",
                                       message=state.message, hardware_id=self.hardware_id)

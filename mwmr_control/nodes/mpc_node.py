@@ -57,13 +57,12 @@ from mwmr_control.nodes.conversions import (
     make_diagnostics,
     make_joint_state,
     ns_to_stamp,
-    odometry_sample,
-    reference_sample,
 )
 from mwmr_control.nodes.diagnostics import LEVELS, DiagnosticsReporter
 from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
+from mwmr_control.nodes.wire import MalformedMessage, odometry_from_cdr, reference_from_cdr
 from mwmr_control.reference import resample_horizon
 from mwmr_control.stepping import ExactStampSync
 from mwmr_control.tracker import TrackerOutput, TrackingController
@@ -94,10 +93,12 @@ class MpcNode(ExplainedParameters, LifecycleNode):
 
         qos = contract_qos(self.lockstep)
         overridable = QoSOverridingOptions.with_default_policies()
+        # Odometry and the reference arrive as CDR bytes (raw) and are read by mwmr_control.nodes.wire: rclpy's
+        # message objects cost ~0.2 ms per reference on the loop's critical path.
         self.create_subscription(Odometry, "odom", self._guarded(self._on_odom), qos,
-                                 qos_overriding_options=overridable)
+                                 qos_overriding_options=overridable, raw=True)
         self.create_subscription(MultiDOFJointTrajectory, "reference/trajectory", self._guarded(self._on_reference),
-                                 qos, qos_overriding_options=overridable)
+                                 qos, qos_overriding_options=overridable, raw=True)
         self.create_subscription(TwistStamped, "disturbance_estimate", self._guarded(self._on_estimate), qos,
                                  qos_overriding_options=overridable)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -116,7 +117,11 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             self.twist_pub = self.create_publisher(twist_type, "cmd_vel", qos, qos_overriding_options=overridable)
         self.torque_pub = self.create_publisher(JointState, "mpc/torque", qos) if o.publish_step_status else None
         self.status_pub = self.create_publisher(DiagnosticArray, "mpc/status", qos) if o.publish_step_status else None
-        self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s)
+        # Lockstep runs without /clock (one subscriber fewer on the plant's critical path): stamps that are not
+        # an answer to a sample (diagnostics, a goodbye zero) come from the newest accepted odometry stamp.
+        self._sample_clock_ns = 0
+        self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s,
+                                               (lambda: self._sample_clock_ns) if self.lockstep else None)
         steady_timer(self, o.diagnostics_period_s, self._check_other_publishers)
         install_validator(self, self.sections.values(), self._reconfigure)
         refuse_unknown_parameters(self)
@@ -235,11 +240,21 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         """The node clock for stamp checks; None in lockstep (sim time runs in steps)."""
         return None if self.lockstep else self.get_clock().now().nanoseconds
 
-    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def _clock_ns(self) -> int:
+        """Now for a stamp that answers no sample [ns]: the node clock, in lockstep the newest odometry stamp."""
+        return self._sample_clock_ns if self.lockstep else self.get_clock().now().nanoseconds
+
+    def _on_reference(self, data: bytes) -> None:
         self.diagnostics.arrived("reference/trajectory")
         if self.gate is None:
             return
-        verdict = self.gate.judge_reference(reference_sample(msg), self._now_ns())
+        try:
+            sample = reference_from_cdr(data)
+        except MalformedMessage as exc:
+            self.diagnostics.count(R.REFERENCE_MALFORMED)
+            self.diagnostics.set("inputs", R.REFERENCE_MALFORMED, f"reference rejected: {exc}")
+            return
+        verdict = self.gate.judge_reference(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
         if not verdict.accepted:
             self.diagnostics.set("inputs", verdict.reason, f"reference rejected: {verdict.reason}")
@@ -262,13 +277,22 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         if self.lockstep:
             self._lockstep_put("estimate", sample.stamp_ns, verdict.value)
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
         self.diagnostics.arrived("odom")
         if self.gate is None:
             return
-        sample = odometry_sample(msg)
+        try:
+            sample = odometry_from_cdr(data)
+        except MalformedMessage as exc:
+            self.diagnostics.count(R.ODOM_MALFORMED)
+            self.diagnostics.set("inputs", R.ODOM_MALFORMED, f"odometry rejected: {exc}")
+            if self._active and not self.lockstep:  # lockstep: no stamp to answer; the plant never sends these
+                self._brake(R.ODOM_MALFORMED, self._now_ns())
+            return
         verdict = self.gate.judge_odometry(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
+        if verdict.accepted:
+            self._sample_clock_ns = max(self._sample_clock_ns, sample.stamp_ns)
         if self.lockstep:
             if verdict.reason == "odom_frozen" and self._last_sent is not None and \
                     sample.stamp_ns == self._last_sent[1] and self._active:
@@ -405,7 +429,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
     def _brake(self, reason: str, stamp_ns: int | None) -> None:
         if self.tracker is None:
             return
-        stamp_ns = self._command_stamp(stamp_ns if stamp_ns is not None else self.get_clock().now().nanoseconds)
+        stamp_ns = self._command_stamp(stamp_ns if stamp_ns is not None else self._clock_ns())
         self._send(self.tracker.brake(self._elapsed_s(stamp_ns), reason), stamp_ns)
 
     def _watchdog(self) -> None:
@@ -460,7 +484,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
 
     def _publish_zero(self, reason: str) -> None:
         """Zero on every command output now (stamped now), whatever the state."""
-        now = self.get_clock().now().nanoseconds
+        now = self._clock_ns()
         # After the last answered stamp even in lockstep: a goodbye is not the answer to any odometry.
         stamp_ns = now if self._last_sent is None else max(now, self._last_sent[1] + 1)
         self._publish_command(np.zeros(4), stamp_ns)

@@ -38,13 +38,13 @@ from mwmr_control.nodes.conversions import (
     JOINT_STATES_DEPTH,
     contract_qos,
     make_twist_stamped,
-    odometry_sample,
     wheel_sample,
 )
 from mwmr_control.nodes.diagnostics import DiagnosticsReporter
 from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
+from mwmr_control.nodes.wire import MalformedMessage, odometry_from_cdr
 from mwmr_control.observers import OBSERVERS, make_observer
 from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
 
@@ -65,7 +65,8 @@ class ObserverNode(ExplainedParameters, Node):
         self._build()
         qos = contract_qos(self.lockstep)
         overridable = QoSOverridingOptions.with_default_policies()
-        self.create_subscription(Odometry, "odom", self._on_odom, qos, qos_overriding_options=overridable)
+        # Raw CDR read by mwmr_control.nodes.wire (3 us instead of rclpy's 37 us per message, on the loop's path).
+        self.create_subscription(Odometry, "odom", self._on_odom, qos, qos_overriding_options=overridable, raw=True)
         wheel_topic = "wheel_commands" if o.wheel_input == "commands" else "joint_states"
         # joint_states come several per odometry sample (50 Hz and more): a deep queue loses none under load.
         wheel_qos = qos if o.wheel_input == "commands" else contract_qos(self.lockstep, JOINT_STATES_DEPTH)
@@ -73,7 +74,11 @@ class ObserverNode(ExplainedParameters, Node):
                                  qos_overriding_options=overridable)
         self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos,
                                                   qos_overriding_options=overridable)
-        self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s)
+        # Lockstep runs without /clock (one subscriber fewer on the plant's critical path): the diagnostics
+        # are stamped with the newest accepted odometry stamp, the loop's sim time.
+        self._sample_clock_ns = 0
+        self.diagnostics = DiagnosticsReporter(self, o.hardware_id, o.diagnostics_period_s,
+                                               (lambda: self._sample_clock_ns) if self.lockstep else None)
         install_validator(self, self.sections.values(), self._reconfigure)
         refuse_unknown_parameters(self)
         self.get_logger().info(f"observer_node up: {self.name_}, {'lockstep' if self.lockstep else 'real-time'}, "
@@ -137,14 +142,20 @@ class ObserverNode(ExplainedParameters, Node):
             self._commands[sample.stamp_ns] = verdict.value
             self._drain()
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
         self.diagnostics.arrived("odom")
-        sample = odometry_sample(msg)
+        try:
+            sample = odometry_from_cdr(data)
+        except MalformedMessage as exc:
+            self.diagnostics.count(R.ODOM_MALFORMED)
+            self.diagnostics.set("inputs", R.ODOM_MALFORMED, f"odometry rejected: {exc}")
+            return
         verdict = self.gate.judge_odometry(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
         if not verdict.accepted:
             self.diagnostics.set("inputs", verdict.reason, f"odometry rejected: {verdict.reason}")
             return
+        self._sample_clock_ns = max(self._sample_clock_ns, sample.stamp_ns)
         if verdict.reason == R.RELOCALISED:
             self._restart(R.RELOCALISED)
         if self.lockstep:

@@ -65,7 +65,10 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
     """The ``ros__parameters`` of each node for this run (the scenario's values, so it matches the batch run)."""
     observer = CONTROLLER_TO_OBSERVER[controller]
     robot = config_parameters(scenario.robot)
-    common = {"use_sim_time": lockstep}
+    # No use_sim_time for the controller's nodes, in lockstep too: they run on the samples' stamps, and a
+    # /clock subscriber each would put three more deliveries on the plant's critical path every period
+    # (only the recorder needs sim time, for its log times).
+    common: dict[str, Any] = {}
     observer_block = config_parameters(scenario.observers[observer])
     return {
         "plant_node": {"scenario": str(scenario_path), "run_index": scenario.run_index, "lockstep": lockstep,

@@ -1,0 +1,327 @@
+"""The control loop's hot-path messages straight from and to their CDR bytes.
+
+Why: rclpy turns a serialized message into Python objects field by field.
+For the reference horizon (an 11-point ``MultiDOFJointTrajectory``, ~1.5 kB)
+that costs ~0.2 ms in the MPC and ~0.1 ms to build and serialise in the
+reference node, every control period and on the lockstep loop's critical
+path (benchmarks/bench_latency.py --lockstep, README "Speed"). Here the MPC
+subscribes raw (``raw=True``) and reads the numbers it needs with
+:mod:`struct`, and the reference node writes its fixed-layout message into a
+template.
+
+The format is OMG CDR version 1 ("XCDR1", plain types), what rmw_fastrtps and
+rmw_cyclonedds put on the wire: a 4-byte encapsulation header (``00 01`` =
+little endian, two option bytes), then every primitive aligned to its own
+size counted from the end of that header, sequences and strings as a
+``uint32`` count first (strings count their terminating NUL). Any other
+encapsulation (big endian, XCDR2) is handed to rclpy's own deserialiser, so
+every publisher is understood. Both directions are checked
+against ``rclpy.serialization`` in ``test/test_wire.py``, byte for byte and
+on random messages.
+
+A message that does not parse raises :class:`MalformedMessage` (a
+``ValueError``); the nodes count it and brake, as for any other exception in
+a callback.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any, Callable
+
+import numpy as np
+
+from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw
+from mwmr_control.input_gate import OdometrySample, ReferenceSample
+
+#: Encapsulation header bytes: CDR version 1, little endian.
+CDR_LE = b"\x00\x01"
+_HEADER = 4
+# Smallest wire size of one MultiDOFJointTrajectoryPoint (three empty sequences and a Duration) [bytes]:
+# a claimed point count is checked against it before anything is allocated.
+_MIN_POINT_BYTES = 3 * 4 + 8
+
+
+class MalformedMessage(ValueError):
+    """The bytes are not a valid CDR encoding of the expected message type."""
+
+
+class _Structs:
+    """Precompiled little-endian :class:`struct.Struct` objects."""
+
+    u32 = struct.Struct("<I")
+    time = struct.Struct("<iI")
+    seven_doubles = struct.Struct("<7d")  # Transform (translation, rotation) and Pose (position, orientation)
+    twist = struct.Struct("<6d")
+
+
+_LE = _Structs()
+# One MultiDOFJointTrajectoryPoint with exactly one transform, one velocity and no acceleration, by where it
+# starts modulo 8 (its doubles are 8-aligned): count, Transform, count, Twist, count, Duration.
+_POINT_1_1_0 = {0: struct.Struct("<I4x7dI4x6dIiI"), 4: struct.Struct("<I7dI4x6dIiI")}
+
+
+class _Reader:
+    """A cursor over one CDR1 buffer (alignment counted after the encapsulation header)."""
+
+    __slots__ = ("data", "pos", "s")
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self.pos = _HEADER
+        self.s = _LE
+
+    def align(self, size: int) -> None:
+        self.pos += -(self.pos - _HEADER) % size
+
+    def unpack(self, fmt: struct.Struct, align: int) -> tuple:
+        self.align(align)
+        try:
+            values = fmt.unpack_from(self.data, self.pos)
+        except struct.error as exc:
+            raise MalformedMessage(f"message ends early at byte {self.pos} of {len(self.data)}") from exc
+        self.pos += fmt.size
+        return values
+
+    def count(self, min_item_bytes: int) -> int:
+        """A sequence length, refused when the rest of the buffer cannot hold that many items."""
+        (n,) = self.unpack(self.s.u32, 4)
+        if n * min_item_bytes > len(self.data) - self.pos:
+            raise MalformedMessage(f"sequence of {n} items does not fit in the {len(self.data) - self.pos} "
+                                   "bytes left")
+        return n
+
+    def string(self) -> str:
+        n = self.count(1)
+        raw = self.data[self.pos:self.pos + n]
+        self.pos += n
+        if n and raw[-1] != 0:
+            raise MalformedMessage("string without its terminating NUL")
+        try:
+            return raw[:-1].decode("utf-8") if n else ""
+        except UnicodeDecodeError as exc:
+            raise MalformedMessage(f"string is not UTF-8: {exc}") from exc
+
+    def skip(self, nbytes: int, align: int) -> None:
+        self.align(align)
+        self.pos += nbytes
+        if self.pos > len(self.data):
+            raise MalformedMessage(f"message ends early: needs {self.pos} bytes, has {len(self.data)}")
+
+
+def is_cdr1_le(data: bytes) -> bool:
+    """True for a little-endian XCDR1 buffer, which this module reads itself (others go to rclpy)."""
+    return len(data) >= _HEADER and data[:2] == CDR_LE
+
+
+# ------------------------------------------------------------------ reference
+def build_reference_sample(stamp_ns: int, frame_id: str, times_s: list[float],
+                           transforms: list[tuple[float, ...] | None],
+                           velocities: list[tuple[float, float, float] | None]) -> ReferenceSample:
+    """The gate's reference sample from per-point values (one rule for objects and raw bytes).
+
+    Parameters
+    ----------
+    stamp_ns : int
+        The trajectory's header stamp [ns].
+    frame_id : str
+    times_s : list of float, length N
+        ``time_from_start`` of each point [s].
+    transforms : list, length N
+        The first transform of each point, ``(tx, ty, qx, qy, qz, qw)``, or None when it has none
+        (the sample is then incomplete and the gate refuses it).
+    velocities : list, length N
+        The first velocity of each point, ``(vx, vy, wz)`` in odom axes, or None; velocities missing on
+        every point are derived from the poses.
+    """
+    n = len(times_s)
+    times = np.array(times_s, dtype=float) if n else np.empty(0)
+    rows: list[list[float]] = []
+    norms = []
+    complete = n > 0
+    have_velocity = True
+    for tf, v in zip(transforms, velocities):
+        if tf is None:
+            complete = False
+            rows.append([0.0] * 6)
+            norms.append(1.0)
+            continue
+        tx, ty, qx, qy, qz, qw = tf
+        norms.append(quaternion_norm(qx, qy, qz, qw))
+        if v is None:
+            have_velocity = False
+            v = (0.0, 0.0, 0.0)
+        rows.append([tx, ty, quaternion_to_yaw(qx, qy, qz, qw), v[0], v[1], v[2]])
+    states = np.array(rows, dtype=float).reshape(n, 6)
+    if complete:
+        yaw = states[:, 2].tolist()
+        if all(abs(b - a) < math.pi for a, b in zip(yaw, yaw[1:])):
+            states[1:, 2] += 0.0  # what numpy.unwrap returns without a jump (-0.0 becomes 0.0), 10 us cheaper
+        else:
+            states[:, 2] = np.unwrap(states[:, 2])
+        if not have_velocity and n >= 2 and np.all(np.diff(times) > 0):
+            states[:, 3:] = np.gradient(states[:, :3], times, axis=0)
+    norms = np.array(norms, dtype=float)
+    return ReferenceSample(stamp_ns, frame_id, times, states, norms, complete)
+
+
+def reference_from_cdr(data: bytes) -> ReferenceSample:
+    """A serialized ``trajectory_msgs/MultiDOFJointTrajectory`` as the gate's reference sample.
+
+    Reads the first transform and velocity of every point, as
+    :func:`mwmr_control.nodes.conversions.reference_sample` does from the message.
+    """
+    if not is_cdr1_le(data):
+        return _fallback_reference(data)
+    r = _Reader(data)
+    s = r.s
+    sec, nanosec = r.unpack(s.time, 4)
+    frame_id = r.string()
+    for _ in range(r.count(4)):  # joint_names: not used
+        r.string()
+    n = r.count(_MIN_POINT_BYTES)
+    times: list[float] = []
+    transforms: list[tuple[float, ...] | None] = []
+    velocities: list[tuple[float, float, float] | None] = []
+    data = r.data
+    for _ in range(n):
+        # The usual point (one transform, one velocity, no acceleration) in one unpack; anything else below.
+        fast = _POINT_1_1_0[(r.pos - _HEADER) % 8]
+        if r.pos + fast.size <= len(data):
+            v = fast.unpack_from(data, r.pos)
+            if v[0] == 1 and v[8] == 1 and v[15] == 0:
+                transforms.append((v[1], v[2], v[4], v[5], v[6], v[7]))
+                velocities.append((v[9], v[10], v[14]))
+                times.append(v[16] + v[17] * 1e-9)
+                r.pos += fast.size
+                continue
+        k = r.count(56)
+        first: tuple[float, ...] | None = None
+        for i in range(k):
+            tx, ty, _tz, qx, qy, qz, qw = r.unpack(s.seven_doubles, 8)
+            if i == 0:
+                first = (tx, ty, qx, qy, qz, qw)
+        transforms.append(first)
+        k = r.count(48)
+        velocity = None
+        for i in range(k):
+            vx, vy, _vz, _wx, _wy, wz = r.unpack(s.twist, 8)
+            if i == 0:
+                velocity = (vx, vy, wz)
+        velocities.append(velocity)
+        k = r.count(48)
+        if k:
+            r.skip(48 * k, 8)  # accelerations: not used
+        d_sec, d_nanosec = r.unpack(s.time, 4)
+        times.append(d_sec + d_nanosec * 1e-9)
+    return build_reference_sample(sec * NS_PER_S + nanosec, frame_id, times, transforms, velocities)
+
+
+def _fallback_reference(data: bytes) -> ReferenceSample:
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from mwmr_control.nodes.conversions import reference_sample
+
+    return reference_sample(_deserialize(deserialize_message, data, MultiDOFJointTrajectory))
+
+
+def _deserialize(deserialize: Callable[[bytes, Any], Any], data: bytes, msg_type: Any) -> Any:
+    try:
+        return deserialize(data, msg_type)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises plain RuntimeErrors here
+        raise MalformedMessage(f"cannot deserialize a {msg_type.__name__}: {exc}") from exc
+
+
+class ReferenceTrajectoryEncoder:
+    """Writes the reference node's horizon as CDR bytes into a fixed template.
+
+    The message has the layout of
+    :class:`mwmr_control.nodes.conversions.ReferenceTrajectoryWriter` (one
+    joint, one transform and one velocity per point, no accelerations,
+    ``time_from_start = j T``), so for a given point count every float sits at
+    a fixed offset. The template is serialised once by rclpy; each call copies
+    it and writes the stamp and the 13 doubles of every point with one numpy
+    assignment. The bytes equal rclpy's serialisation of the writer's message
+    (``test/test_wire.py``).
+
+    Parameters
+    ----------
+    sample_time_s : float
+        T [s], the spacing of the points.
+    frame_id, joint : str
+        Header frame (REP-105 ``odom``) and the joint name.
+    """
+
+    def __init__(self, sample_time_s: float, frame_id: str = "odom", joint: str = "base_link") -> None:
+        self.sample_time_s = sample_time_s
+        self.frame_id = frame_id
+        self.joint = joint
+        self._layouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _layout(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The template (uint8) for ``n`` points and the float64 index of each point's 13 doubles."""
+        if n not in self._layouts:
+            from rclpy.serialization import serialize_message
+
+            from mwmr_control.nodes.conversions import ReferenceTrajectoryWriter
+
+            # Distinct markers find every double's offset; a double is 8-aligned after the header.
+            markers = np.arange(1, 13 * n + 1, dtype=float).reshape(n, 13) * math.pi * 1e-300
+            writer = ReferenceTrajectoryWriter(self.sample_time_s, self.frame_id, self.joint)
+            msg = writer.fill(0, np.zeros((n, 6)))
+            for point, row in zip(msg.points, markers.tolist()):
+                tf, vel = point.transforms[0], point.velocities[0]
+                (tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x, tf.rotation.y,
+                 tf.rotation.z, tf.rotation.w) = row[:7]
+                (vel.linear.x, vel.linear.y, vel.linear.z, vel.angular.x, vel.angular.y,
+                 vel.angular.z) = row[7:]
+            raw = serialize_message(msg)
+            if raw[:2] != CDR_LE:
+                raise RuntimeError(f"rclpy serialised with encapsulation {raw[:4]!r}, expected XCDR1 LE")
+            payload = np.frombuffer(raw[_HEADER:_HEADER + (len(raw) - _HEADER) // 8 * 8], dtype="<f8")
+            where = {value: i for i, value in enumerate(payload.tolist())}
+            index = np.array([where[v] for v in markers.ravel().tolist()], dtype=np.intp)
+            template = np.frombuffer(raw, dtype=np.uint8).copy()
+            self._layouts[n] = (template, index)
+        return self._layouts[n]
+
+    def encode(self, stamp_ns: int, horizon: np.ndarray) -> bytes:
+        """CDR bytes of the horizon (N, 6) = ``[x, y, phi, vx, vy, wz]`` per row, stamped ``stamp_ns``."""
+        states = np.asarray(horizon, dtype=float)
+        n = len(states)
+        template, index = self._layout(n)
+        buf = template.copy()
+        sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+        _LE.time.pack_into(buf, _HEADER, sec, nanosec)
+        values = np.zeros((n, 13))
+        values[:, 0:2] = states[:, 0:2]
+        # math.sin/cos per point, exactly as yaw_to_quaternion: the bytes equal the message path's.
+        half = (0.5 * states[:, 2]).tolist()
+        values[:, 5] = [math.sin(h) for h in half]
+        values[:, 6] = [math.cos(h) for h in half]
+        values[:, 7:9] = states[:, 3:5]
+        values[:, 12] = states[:, 5]
+        doubles = buf[_HEADER:_HEADER + (len(buf) - _HEADER) // 8 * 8].view("<f8")
+        doubles[index] = values.ravel()
+        return buf.tobytes()
+
+
+# ------------------------------------------------------------------- odometry
+def odometry_from_cdr(data: bytes) -> OdometrySample:
+    """A serialized ``nav_msgs/Odometry`` as the gate's odometry sample (pose only; length checked)."""
+    if not is_cdr1_le(data):
+        from nav_msgs.msg import Odometry
+        from rclpy.serialization import deserialize_message
+
+        from mwmr_control.nodes.conversions import odometry_sample
+
+        return odometry_sample(_deserialize(deserialize_message, data, Odometry))
+    r = _Reader(data)
+    sec, nanosec = r.unpack(r.s.time, 4)
+    frame_id = r.string()
+    child_frame_id = r.string()
+    x, y, _z, qx, qy, qz, qw = r.unpack(r.s.seven_doubles, 8)
+    r.skip(8 * (36 + 6 + 36), 8)  # pose covariance, twist, twist covariance: present, not used
+    return OdometrySample(sec * NS_PER_S + nanosec, frame_id, child_frame_id, x, y, qx, qy, qz, qw)
