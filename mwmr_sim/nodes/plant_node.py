@@ -17,10 +17,10 @@ with slip pulses, TwistStamped in ``base_link``) and ``sim/ground_truth``
 Subscribes ``wheel_commands`` (sensor_msgs/JointState, velocities by joint name).
 
 Lockstep (:class:`~mwmr_sim.simulated_base.SimulatedBase`, as the batch
-runner): at ``t_k`` publishes ``/clock``, the joint-state samples delivered
-since ``t_{k-1}`` (each with its own stamp), then ONE odometry message -- the
+runner): at ``t_k`` publishes ``/clock``, ONE odometry message -- the
 newest delivered sample, stamped with its measurement time ``t_m <= t_k``
-(``t_m = t_k`` without delay) -- and waits for the wheel command stamped
+(``t_m = t_k`` without delay) --, then the joint-state samples delivered
+since ``t_{k-1}`` (each with its own stamp), and waits for the wheel command stamped
 ``t_m``, holds it over ``[t_k, t_{k+1}]``. When nothing new was delivered in
 a period the same sample is published again (same stamp) and answered again.
 It starts once its odometry has the expected number of matched subscribers
@@ -165,13 +165,15 @@ class PlantNode(ExplainedParameters, Node):
         if self.clock_pub is not None:  # first: the recorder logs what follows at this tick's sim time
             self.clock_pub.publish(Clock(clock=ns_to_stamp(tick_ns)))
         seen = self.base.observe()
-        for sample in seen.joint_samples:  # before the odometry: the observer integrates them up to it
-            self.joint_pub.publish(make_wheel_joint_state(sample.stamp_ns, self.wheel_joints, sample.wheel_positions,
-                                                          sample.wheel_velocities))
         odometry = seen.odometry
         self._awaited_stamp = odometry.stamp_ns
+        # The odometry first: it starts the controller's three branches. An observer on encoders waits for
+        # the joint states that cover the interval (its lockstep rule), so their order does not change a run.
         self.odom_pub.publish(make_odometry(odometry.stamp_ns, odometry.pose, odometry.twist_body))
-        self._publish_truth(tick_ns)  # after the odometry: for the log only, off the loop's path
+        for sample in seen.joint_samples:
+            self.joint_pub.publish(make_wheel_joint_state(sample.stamp_ns, self.wheel_joints, sample.wheel_positions,
+                                                          sample.wheel_velocities))
+        self._publish_truth(tick_ns)  # for the log only, off the loop's path
 
     def _publish_truth(self, stamp_ns: int) -> None:
         truth = self.base.truth()

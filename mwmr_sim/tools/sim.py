@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import shutil
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -291,7 +292,12 @@ def supervise(monitor: "_Monitor", children: list[Child], plan: SimPlan, timeout
     while plant.alive():
         # Poll gently: the monitor must not compete with the nodes for the CPU. The
         # /clock subscription keeps only the newest sample (depth 1, best effort).
-        time.sleep(0.2)
+        # Waiting on the plant (not sleeping) ends the run the moment it exits, so the run time
+        # and the real-time factor are not rounded up to the polling period.
+        try:
+            plant.process.wait(timeout=0.2)
+        except subprocess.TimeoutExpired:
+            pass
         monitor.spin_once(0.0)
         now = monitor.sim_time_s if plan.lockstep else time.monotonic() - started
         if progress is not None and now > shown:
@@ -378,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     from mwmr_sim.metrics import format_table
 
     print(f"\n[mwmr sim] done: {report['startup_wall_time_s']:.1f} s start-up and discovery, "
-          f"{report['run_wall_time_s']:.1f} s run: real-time factor {report['real_time_factor']:.1f}x")
+          f"{report['run_wall_time_s']:.2f} s run: real-time factor {report['real_time_factor']:.1f}x")
     print(format_table(report["summary"]))
     out = args.out
     print(f"\nlog:     {args.record or out / 'run.mcap'}\nmetrics: {out / 'metrics.json'}\n"
