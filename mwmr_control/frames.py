@@ -44,3 +44,20 @@ def split_stamp(ns: int) -> tuple[int, int]:
     """Integer nanoseconds to ``(sec, nanosec)`` with ``0 <= nanosec < 1e9``."""
     ns = int(ns)
     return ns // NS_PER_S, ns % NS_PER_S
+
+
+def unwrap(angles: np.ndarray) -> np.ndarray:
+    """``numpy.unwrap`` of a short 1-D array of angles [rad], bit for bit, without its cost when nothing jumps.
+
+    A control step unwraps an 11-point heading twice; ``numpy.unwrap`` takes
+    ~10 us for that. When no neighbours differ by pi or more it returns the
+    first angle and ``angles[1:] + 0.0`` (the correction it adds is zero), and
+    so does this function; otherwise it calls numpy.
+    """
+    values = np.asarray(angles, dtype=float)
+    seq = values.tolist()
+    if all(abs(b - a) < math.pi for a, b in zip(seq, seq[1:])):
+        out = values.copy()
+        out[1:] += 0.0  # as numpy.unwrap: -0.0 + 0.0 = 0.0
+        return out
+    return np.unwrap(values)

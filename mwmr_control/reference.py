@@ -17,6 +17,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from mwmr_control.frames import unwrap
 from mwmr_control.model import MecanumParams, body_to_world, wheel_to_body_jacobian
 from mwmr_control.share import load_yaml_mapping, resolve_data_path, resolve_scenario_path
 from mwmr_control.validation import ConfigError, config_from_mapping, require_positive, require_vector
@@ -336,10 +337,11 @@ def resample_horizon(times_s: np.ndarray, states: np.ndarray, offset_s: float, s
     """
     times = np.asarray(times_s, dtype=float)
     h = np.asarray(states, dtype=float).copy()
-    h[:, 2] = np.unwrap(h[:, 2])
-    query = offset_s + sample_time_s * np.arange(steps + 1)
-    if len(times) >= steps + 1 and np.allclose(times[: steps + 1], query, rtol=0.0, atol=BOUNDARY_TOLERANCE_S):
+    h[:, 2] = unwrap(h[:, 2])
+    if len(times) >= steps + 1 and all(abs(t - (offset_s + sample_time_s * j)) <= BOUNDARY_TOLERANCE_S
+                                       for j, t in enumerate(times[: steps + 1].tolist())):
         return h[: steps + 1].copy()  # on the grid (lockstep): the published states as they are
+    query = offset_s + sample_time_s * np.arange(steps + 1)
     out = np.empty((steps + 1, 6))
     for col in range(6):
         out[:, col] = np.interp(query, times, h[:, col])

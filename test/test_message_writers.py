@@ -31,3 +31,51 @@ def test_reference_writer_equals_constructor_bytes_over_calls_and_lengths():
         assert sample.complete and sample.stamp_ns == stamp_ns
         np.testing.assert_allclose(sample.times_s, 0.1 * np.arange(length), atol=1e-12)
         np.testing.assert_array_equal(sample.states[:, [0, 1, 3, 4, 5]], horizon[:, [0, 1, 3, 4, 5]])
+
+
+def test_joint_state_writer_equals_make_joint_state_over_calls():
+    from sensor_msgs.msg import JointState
+
+    from mwmr_control.nodes.conversions import JointStateWriter, make_joint_state
+
+    names = ["fl", "fr", "rl", "rr"]
+    rng = np.random.default_rng(3)
+    for field in ("velocity", "effort"):
+        writer = JointStateWriter(names, field)
+        for _ in range(5):
+            stamp_ns, values = int(rng.integers(0, 2**40)), rng.normal(size=4)
+            written = writer.fill(stamp_ns, values)
+            expected = make_joint_state(stamp_ns, names, **{field: values})
+            assert deserialize_message(serialize_message(written), JointState) == expected
+
+
+def test_diagnostics_writer_equals_make_diagnostics_over_calls():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from mwmr_control.nodes.conversions import DiagnosticsWriter, make_diagnostics, ns_to_stamp
+    from mwmr_control.nodes.mpc_node import STEP_STATUS_KEYS
+
+    writer = DiagnosticsWriter("mpc_node: step", STEP_STATUS_KEYS, "base_7")
+    for k, (reason, level) in enumerate([("ok", DiagnosticStatus.OK), ("odom_stale", DiagnosticStatus.ERROR),
+                                         ("uncompensated", DiagnosticStatus.WARN)]):
+        values = (k * 10**8, reason, "solved", 0.0123 * k, 0.08, 12 + k, "on", 1.0, 0.5 / (k + 1))
+        written = writer.fill(k * 10**8, level, f"message {k}", values)
+        expected = make_diagnostics(ns_to_stamp(k * 10**8), "mpc_node: step", level, f"message {k}",
+                                    dict(zip(STEP_STATUS_KEYS, values)), "base_7")
+        assert deserialize_message(serialize_message(written), DiagnosticArray) == expected
+    with pytest.raises(ValueError):
+        writer.fill(0, DiagnosticStatus.OK, "too few values", (1, 2))
+
+
+def test_twist_stamped_writer_equals_make_twist_stamped_over_calls():
+    from geometry_msgs.msg import TwistStamped
+
+    from mwmr_control.nodes.conversions import TwistStampedWriter, make_twist_stamped
+
+    writer = TwistStampedWriter("base_footprint")
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        stamp_ns, vector = int(rng.integers(0, 2**40)), rng.normal(size=3)
+        written = writer.fill(stamp_ns, vector)
+        assert deserialize_message(serialize_message(written), TwistStamped) == make_twist_stamped(
+            stamp_ns, vector, "base_footprint")

@@ -200,3 +200,17 @@ def test_odometry_reader_equals_the_message_path():
     for cut in range(4, len(data)):
         with pytest.raises(MalformedMessage):
             odometry_from_cdr(data[:cut])
+
+
+def test_unwrap_is_numpys_bit_for_bit():
+    from mwmr_control.frames import unwrap
+
+    rng = np.random.default_rng(1)
+    for _ in range(5000):
+        n = int(rng.integers(1, 15))
+        angles = rng.normal(size=n) * rng.choice([0.1, 1.0, 3.0, 10.0])
+        if rng.random() < 0.1:
+            angles[rng.integers(n)] = rng.choice([np.nan, np.inf, -0.0, math.pi])
+        with np.errstate(invalid="ignore"):
+            ours, numpys = unwrap(angles), np.unwrap(angles)
+        assert np.array_equal(ours, numpys, equal_nan=True) and np.array_equal(np.signbit(ours), np.signbit(numpys))

@@ -7,7 +7,7 @@ Frames (REP-103/105): poses of ``base_link`` in ``odom``; odometry twists in
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -210,6 +210,24 @@ def make_twist_stamped(stamp_ns: int, vector: np.ndarray, frame_id: str = "base_
     return msg
 
 
+class TwistStampedWriter:
+    """Fills one reused TwistStamped ``(linear.x, linear.y, angular.z)`` in place (the observer's estimate).
+
+    Same message as :func:`make_twist_stamped`, without building three message objects per sample.
+    """
+
+    def __init__(self, frame_id: str = "base_link") -> None:
+        self._msg = TwistStamped()
+        self._msg.header.frame_id = frame_id
+
+    def fill(self, stamp_ns: int, vector: np.ndarray) -> TwistStamped:
+        """The message for ``vector`` (3,), stamped ``stamp_ns``; overwritten by the next call."""
+        msg = self._msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z = (float(v) for v in vector)
+        return msg
+
+
 # ------------------------------------------------------------------ wheels
 def make_joint_state(
     stamp_ns: int, names: Sequence[str], velocity: np.ndarray | None = None, effort: np.ndarray | None = None
@@ -223,6 +241,33 @@ def make_joint_state(
     if effort is not None:
         msg.effort = [float(v) for v in effort]
     return msg
+
+
+class JointStateWriter:
+    """Fills one reused JointState (fixed joint names) in place; :func:`make_joint_state` is a fresh one.
+
+    The MPC publishes two per control period (command and torque): reusing
+    the message saves building it each time. ``publish`` serialises at the
+    call, so the object may be refilled right after.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names, in the order of the values.
+    field : {"velocity", "effort", "position"}
+        The field the values go to [rad/s, N m, rad].
+    """
+
+    def __init__(self, names: Sequence[str], field: str) -> None:
+        self._msg = JointState()
+        self._msg.name = list(names)
+        self._field = field
+
+    def fill(self, stamp_ns: int, values: np.ndarray) -> JointState:
+        """The message with ``values`` (len(names),), stamped ``stamp_ns``; overwritten by the next call."""
+        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        setattr(self._msg, self._field, [float(v) for v in values])
+        return self._msg
 
 
 class JointOrderError(ValueError):
@@ -257,6 +302,29 @@ def make_diagnostics(stamp: Time, name: str, level: bytes, message: str, values:
     array.header.stamp = stamp
     array.status = [status]
     return array
+
+
+class DiagnosticsWriter:
+    """One reused DiagnosticArray with one status and a fixed list of keys (the MPC's per-step status).
+
+    Building the KeyValue objects of :func:`make_diagnostics` each control
+    period costs more than writing their strings.
+    """
+
+    def __init__(self, name: str, keys: Sequence[str], hardware_id: str = "mwmr") -> None:
+        self._status = DiagnosticStatus(name=name, hardware_id=hardware_id)
+        self._values = [KeyValue(key=str(k)) for k in keys]
+        self._status.values = self._values
+        self._msg = DiagnosticArray()
+        self._msg.status = [self._status]
+
+    def fill(self, stamp_ns: int, level: bytes, message: str, values: Sequence[Any]) -> DiagnosticArray:
+        """The message with ``values`` (one per key, made strings), stamped ``stamp_ns``; reused by the next call."""
+        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        self._status.level, self._status.message = level, message
+        for kv, value in zip(self._values, values, strict=True):
+            kv.value = str(value)
+        return self._msg
 
 
 def valid_wheels(msg: JointState, names: Sequence[str], logger, what: str) -> tuple[int, np.ndarray] | None:

@@ -54,8 +54,8 @@ from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.nodes.conversions import (
     contract_qos,
     estimate_sample,
-    make_diagnostics,
-    make_joint_state,
+    DiagnosticsWriter,
+    JointStateWriter,
     ns_to_stamp,
 )
 from mwmr_control.nodes.diagnostics import LEVELS, DiagnosticsReporter
@@ -72,6 +72,10 @@ ODOM_PERIOD_WEIGHT = 0.2
 #: How long leaving waits for subscribers to acknowledge the final zero command [s].
 GOODBYE_ACK_S = 0.5
 _REJECTED = object()  # lockstep placeholder for an odometry the gate refused
+_ZERO4 = np.zeros(4)
+#: Keys of the per-step ``mpc/status`` (in this order; values as strings, times in ms).
+STEP_STATUS_KEYS = ("stamp_ns", "reason", "solver_status", "solve_time_ms", "step_time_ms", "iterations",
+                    "compensation", "speed_scale", "acceleration_scale")
 
 
 class MpcNode(ExplainedParameters, LifecycleNode):
@@ -117,6 +121,9 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             self.twist_pub = self.create_publisher(twist_type, "cmd_vel", qos, qos_overriding_options=overridable)
         self.torque_pub = self.create_publisher(JointState, "mpc/torque", qos) if o.publish_step_status else None
         self.status_pub = self.create_publisher(DiagnosticArray, "mpc/status", qos) if o.publish_step_status else None
+        self._command_writer = JointStateWriter(self.wheel_joints, "velocity")
+        self._torque_writer = JointStateWriter(self.wheel_joints, "effort")
+        self._status_writer = DiagnosticsWriter(f"{self.get_name()}: step", STEP_STATUS_KEYS, o.hardware_id)
         # Lockstep runs without /clock (one subscriber fewer on the plant's critical path): stamps that are not
         # an answer to a sample (diagnostics, a goodbye zero) come from the newest accepted odometry stamp.
         self._sample_clock_ns = 0
@@ -464,7 +471,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
 
     def _publish_command(self, command: np.ndarray, stamp_ns: int) -> None:
         if self.command_pub is not None:
-            self.command_pub.publish(make_joint_state(stamp_ns, self.wheel_joints, velocity=command))
+            self.command_pub.publish(self._command_writer.fill(stamp_ns, command))
         if self.controller_pub is not None:
             self.controller_pub.publish(Float64MultiArray(data=[float(command[i]) for i in self._controller_order]))
         if self.twist_pub is not None:
@@ -495,18 +502,14 @@ class MpcNode(ExplainedParameters, LifecycleNode):
     def _publish_status(self, out: TrackerOutput, stamp_ns: int) -> None:
         mpc = out.mpc
         if self.torque_pub is not None:
-            torque = mpc.torque if mpc is not None else np.zeros(4)
-            self.torque_pub.publish(make_joint_state(stamp_ns, self.wheel_joints, effort=torque))
-        values = {"stamp_ns": stamp_ns, "reason": out.reason,
-                  "solver_status": mpc.status if mpc is not None else "not run",
-                  "solve_time_ms": (mpc.solve_time_s if mpc is not None else 0.0) * 1e3,
-                  "step_time_ms": (mpc.step_time_s if mpc is not None else 0.0) * 1e3,
-                  "iterations": mpc.iterations if mpc is not None else 0,
-                  "compensation": "on" if out.compensated else "off",
-                  "speed_scale": out.speed_scale, "acceleration_scale": out.acceleration_scale}
-        self.status_pub.publish(make_diagnostics(ns_to_stamp(stamp_ns), f"{self.get_name()}: step",
-                                                 LEVELS[R.level_of(out.reason)], _message(out), values,
-                                                 self.options.hardware_id))
+            self.torque_pub.publish(self._torque_writer.fill(stamp_ns, mpc.torque if mpc is not None else _ZERO4))
+        values = (stamp_ns, out.reason, mpc.status if mpc is not None else "not run",
+                  (mpc.solve_time_s if mpc is not None else 0.0) * 1e3,
+                  (mpc.step_time_s if mpc is not None else 0.0) * 1e3,
+                  mpc.iterations if mpc is not None else 0, "on" if out.compensated else "off",
+                  out.speed_scale, out.acceleration_scale)
+        self.status_pub.publish(self._status_writer.fill(stamp_ns, LEVELS[R.level_of(out.reason)], _message(out),
+                                                         values))
 
     def _check_other_publishers(self) -> None:
         """Warn when another node publishes on the wheel command topic (two controllers fighting)."""

@@ -37,7 +37,7 @@ from mwmr_control.model import MecanumParams
 from mwmr_control.nodes.conversions import (
     JOINT_STATES_DEPTH,
     contract_qos,
-    make_twist_stamped,
+    TwistStampedWriter,
     wheel_sample,
 )
 from mwmr_control.nodes.diagnostics import DiagnosticsReporter
@@ -74,6 +74,7 @@ class ObserverNode(ExplainedParameters, Node):
                                  qos_overriding_options=overridable)
         self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos,
                                                   qos_overriding_options=overridable)
+        self._estimate_writer = TwistStampedWriter(o.base_frame)
         # Lockstep runs without /clock (one subscriber fewer on the plant's critical path): the diagnostics
         # are stamped with the newest accepted odometry stamp, the loop's sim time.
         self._sample_clock_ns = 0
@@ -221,7 +222,7 @@ class ObserverNode(ExplainedParameters, Node):
             return
         if reason in (R.OBSERVER_GAP, R.OBSERVER_CLOCK_BACK):
             self.get_logger().warn(f"{reason}: observer restarted")
-        self.estimate_pub.publish(make_twist_stamped(stamp, estimate, self.options.base_frame))
+        self.estimate_pub.publish(self._estimate_writer.fill(stamp, estimate))
         counters = self.observer.counters()
         self.diagnostics.set("estimate", R.OK, f"{self.name_} estimating", stamp_ns=stamp,
                              estimate=estimate.tolist(), sliding_variable=self.observer.sliding_variable.tolist(),

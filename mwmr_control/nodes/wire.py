@@ -32,7 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw
+from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, unwrap
 from mwmr_control.input_gate import OdometrySample, ReferenceSample
 
 #: Encapsulation header bytes: CDR version 1, little endian.
@@ -155,11 +155,7 @@ def build_reference_sample(stamp_ns: int, frame_id: str, times_s: list[float],
         rows.append([tx, ty, quaternion_to_yaw(qx, qy, qz, qw), v[0], v[1], v[2]])
     states = np.array(rows, dtype=float).reshape(n, 6)
     if complete:
-        yaw = states[:, 2].tolist()
-        if all(abs(b - a) < math.pi for a, b in zip(yaw, yaw[1:])):
-            states[1:, 2] += 0.0  # what numpy.unwrap returns without a jump (-0.0 becomes 0.0), 10 us cheaper
-        else:
-            states[:, 2] = np.unwrap(states[:, 2])
+        states[:, 2] = unwrap(states[:, 2])
         if not have_velocity and n >= 2 and np.all(np.diff(times) > 0):
             states[:, 3:] = np.gradient(states[:, :3], times, axis=0)
     norms = np.array(norms, dtype=float)
