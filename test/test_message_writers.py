@@ -79,3 +79,16 @@ def test_twist_stamped_writer_equals_make_twist_stamped_over_calls():
         written = writer.fill(stamp_ns, vector)
         assert deserialize_message(serialize_message(written), TwistStamped) == make_twist_stamped(
             stamp_ns, vector, "base_footprint")
+
+
+def test_odometry_writer_equals_make_odometry_over_calls():
+    from nav_msgs.msg import Odometry
+
+    from mwmr_control.nodes.conversions import OdometryWriter, make_odometry
+
+    writer = OdometryWriter()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        stamp_ns, pose, twist = int(rng.integers(0, 2**40)), rng.normal(size=3) * 3, rng.normal(size=3)
+        written = writer.fill(stamp_ns, pose, twist)
+        assert deserialize_message(serialize_message(written), Odometry) == make_odometry(stamp_ns, pose, twist)

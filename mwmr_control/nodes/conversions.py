@@ -129,6 +129,28 @@ def make_odometry(
     return msg
 
 
+class OdometryWriter:
+    """Fills one reused Odometry in place; :func:`make_odometry` is a fresh one (the plant's hot path).
+
+    ``publish`` serialises at the call, so the object may be refilled right after.
+    """
+
+    def __init__(self, frame_id: str = "odom", child_frame_id: str = "base_link") -> None:
+        self._msg = Odometry()
+        self._msg.header.frame_id = frame_id
+        self._msg.child_frame_id = child_frame_id
+
+    def fill(self, stamp_ns: int, pose: np.ndarray, twist_body: np.ndarray) -> Odometry:
+        """Pose ``(x, y, phi)`` in ``frame_id`` and twist ``(vx, vy, wz)`` in ``child_frame_id``, stamped ``stamp_ns``."""
+        msg = self._msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+        p.x, p.y = float(pose[0]), float(pose[1])
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(pose[2]))
+        t.linear.x, t.linear.y, t.angular.z = float(twist_body[0]), float(twist_body[1]), float(twist_body[2])
+        return msg
+
+
 def odometry_to_arrays(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
     """``(stamp_ns, pose (3,), body twist (3,))`` from an Odometry message."""
     p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist

@@ -47,6 +47,7 @@ from mwmr_control.model import body_to_wheel_jacobian
 from mwmr_control.nodes.conversions import (
     JOINT_STATES_DEPTH,
     NS_PER_S,
+    OdometryWriter,
     contract_qos,
     make_odometry,
     make_twist_stamped,
@@ -102,6 +103,7 @@ class PlantNode(ExplainedParameters, Node):
         self.wheel_joints = list(self.options.wheel_joint_names)
         qos = contract_qos(self.lockstep)
         self.odom_pub = self.create_publisher(Odometry, "odom", qos)
+        self._odometry_writer = OdometryWriter()
         # Several joint-state samples per period (lockstep: all at the tick): a deeper history, so a subscriber
         # that serves the odometry first cannot lose any under load.
         self.joint_pub = self.create_publisher(JointState, "joint_states", contract_qos(self.lockstep, JOINT_STATES_DEPTH))
@@ -169,7 +171,7 @@ class PlantNode(ExplainedParameters, Node):
         self._awaited_stamp = odometry.stamp_ns
         # The odometry first: it starts the controller's three branches. An observer on encoders waits for
         # the joint states that cover the interval (its lockstep rule), so their order does not change a run.
-        self.odom_pub.publish(make_odometry(odometry.stamp_ns, odometry.pose, odometry.twist_body))
+        self.odom_pub.publish(self._odometry_writer.fill(odometry.stamp_ns, odometry.pose, odometry.twist_body))
         for sample in seen.joint_samples:
             self.joint_pub.publish(make_wheel_joint_state(sample.stamp_ns, self.wheel_joints, sample.wheel_positions,
                                                           sample.wheel_velocities))
