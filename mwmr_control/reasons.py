@@ -98,6 +98,8 @@ REFERENCE_QUATERNION = _add("reference_quaternion", "a reference orientation is 
                             _INPUT_ACTIONS["reference"], "error")
 REFERENCE_TIME = _add("reference_time_from_start", "time_from_start not strictly increasing from >= 0, or points "
                       "further apart than max_reference_spacing_s", _INPUT_ACTIONS["reference"], "error")
+WHEELS_MALFORMED = _add("wheels_malformed", "wheel speed bytes that do not decode as sensor_msgs/JointState",
+                        _INPUT_ACTIONS["wheels"], "error")
 WHEELS_JOINTS = _add("wheels_joint_names", "JointState lacks a wheel, names a joint twice or has fewer values "
                      "than names", _INPUT_ACTIONS["wheels"], "error")
 WHEELS_STALE = _add("wheels_stale", "no accepted wheel speeds for longer than wheel_timeout_s", "no estimate "

@@ -214,3 +214,37 @@ def test_unwrap_is_numpys_bit_for_bit():
         with np.errstate(invalid="ignore"):
             ours, numpys = unwrap(angles), np.unwrap(angles)
         assert np.array_equal(ours, numpys, equal_nan=True) and np.array_equal(np.signbit(ours), np.signbit(numpys))
+
+
+def test_joint_state_reader_equals_the_message_path():
+    from sensor_msgs.msg import JointState
+
+    from mwmr_control.nodes.conversions import wheel_sample
+    from mwmr_control.nodes.wire import wheel_sample_from_cdr
+
+    rng = random.Random(9)
+    for _ in range(300):
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = rng.randint(0, 2**31 - 1), rng.randint(0, 999_999_999)
+        msg.header.frame_id = rng.choice(STRINGS)
+        n = rng.randint(0, 6)
+        msg.name = [rng.choice(STRINGS) for _ in range(n)]
+        msg.position = [_value(rng) for _ in range(rng.choice([0, n, n, n + 1]))]
+        msg.velocity = [_value(rng) for _ in range(rng.choice([0, n, n, max(0, n - 1)]))]
+        msg.effort = [_value(rng) for _ in range(rng.choice([0, n]))]
+        a, b = wheel_sample_from_cdr(serialize_message(msg)), wheel_sample(msg)
+        assert a.stamp_ns == b.stamp_ns and list(a.names) == list(b.names)
+        np.testing.assert_array_equal(a.velocity, b.velocity)
+        np.testing.assert_array_equal(a.position, b.position)
+    # rclpy may pad the buffer's end (here to a multiple of 8): every cut before the last field's end is refused.
+    data = serialize_message(msg)
+
+    def parses(cut: int) -> bool:
+        try:
+            wheel_sample_from_cdr(data[:cut])
+        except MalformedMessage:
+            return False
+        return True
+
+    whole = [cut for cut in range(4, len(data) + 1) if parses(cut)]
+    assert whole == list(range(whole[0], len(data) + 1)) and len(data) - whole[0] < 8

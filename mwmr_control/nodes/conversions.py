@@ -304,14 +304,25 @@ def joint_state_to_wheels(msg: JointState, names: Sequence[str], field: str = "v
     JointOrderError
         When a wheel is missing or the field has the wrong length.
     """
-    values = list(getattr(msg, field))
-    if len(values) != len(msg.name):
-        raise JointOrderError(f"JointState has {len(msg.name)} names but {len(values)} {field} values")
-    index = {name: i for i, name in enumerate(msg.name)}
+    return stamp_to_ns(msg.header.stamp), wheels_by_name(list(msg.name), list(getattr(msg, field)), names, field)
+
+
+def wheels_by_name(joint_names: Sequence[str], values: Sequence[float], names: Sequence[str],
+                   field: str = "velocity") -> np.ndarray:
+    """``values`` (one per ``joint_names``) picked in ``names`` order, shape (len(names),).
+
+    Raises
+    ------
+    JointOrderError
+        When a wheel is missing or there are not as many values as joint names.
+    """
+    if len(values) != len(joint_names):
+        raise JointOrderError(f"JointState has {len(joint_names)} names but {len(values)} {field} values")
+    index = {name: i for i, name in enumerate(joint_names)}
     missing = [n for n in names if n not in index]
     if missing:
-        raise JointOrderError(f"JointState lacks joints {missing}; it has {list(msg.name)}")
-    return stamp_to_ns(msg.header.stamp), np.array([values[index[n]] for n in names], dtype=float)
+        raise JointOrderError(f"JointState lacks joints {missing}; it has {list(joint_names)}")
+    return np.array([values[index[n]] for n in names], dtype=float)
 
 
 # ------------------------------------------------------------- diagnostics
@@ -349,17 +360,17 @@ class DiagnosticsWriter:
         return self._msg
 
 
-def valid_wheels(msg: JointState, names: Sequence[str], logger, what: str) -> tuple[int, np.ndarray] | None:
-    """``(stamp_ns, wheel values)`` of a JointState, or None after logging why it is ignored.
+def valid_wheels(sample: WheelSample, names: Sequence[str], logger, what: str) -> tuple[int, np.ndarray] | None:
+    """``(stamp_ns, wheel speeds)`` of a JointState sample, or None after logging why it is ignored.
 
     Ignored: wheels missing by name, a length mismatch, or non-finite values.
     """
     try:
-        stamp, wheels = joint_state_to_wheels(msg, names)
+        wheels = wheels_by_name(sample.names, sample.velocity, names)
     except JointOrderError as exc:
         logger.error(f"ignoring {what}: {exc}", throttle_duration_sec=5.0)
         return None
-    if not np.all(np.isfinite(wheels)):
+    if not np.isfinite(wheels).all():
         logger.error(f"ignoring non-finite {what}", throttle_duration_sec=5.0)
         return None
-    return stamp, wheels
+    return sample.stamp_ns, wheels

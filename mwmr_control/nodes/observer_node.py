@@ -38,13 +38,12 @@ from mwmr_control.nodes.conversions import (
     JOINT_STATES_DEPTH,
     contract_qos,
     TwistStampedWriter,
-    wheel_sample,
 )
 from mwmr_control.nodes.diagnostics import DiagnosticsReporter
 from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
-from mwmr_control.nodes.wire import MalformedMessage, odometry_from_cdr
+from mwmr_control.nodes.wire import MalformedMessage, odometry_from_cdr, wheel_sample_from_cdr
 from mwmr_control.observers import OBSERVERS, make_observer
 from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
 
@@ -71,7 +70,7 @@ class ObserverNode(ExplainedParameters, Node):
         # joint_states come several per odometry sample (50 Hz and more): a deep queue loses none under load.
         wheel_qos = qos if o.wheel_input == "commands" else contract_qos(self.lockstep, JOINT_STATES_DEPTH)
         self.create_subscription(JointState, wheel_topic, self._on_wheels, wheel_qos,
-                                 qos_overriding_options=overridable)
+                                 qos_overriding_options=overridable, raw=True)
         self.estimate_pub = self.create_publisher(TwistStamped, "disturbance_estimate", qos,
                                                   qos_overriding_options=overridable)
         self._estimate_writer = TwistStampedWriter(o.base_frame)
@@ -118,9 +117,14 @@ class ObserverNode(ExplainedParameters, Node):
     def _now_ns(self) -> int | None:
         return None if self.lockstep else self.get_clock().now().nanoseconds
 
-    def _on_wheels(self, msg: JointState) -> None:
+    def _on_wheels(self, data: bytes) -> None:
         self.diagnostics.arrived("wheels")
-        sample = wheel_sample(msg)
+        try:
+            sample = wheel_sample_from_cdr(data)
+        except MalformedMessage as exc:
+            self.diagnostics.count(R.WHEELS_MALFORMED)
+            self.diagnostics.set("inputs", R.WHEELS_MALFORMED, f"wheel speeds rejected: {exc}")
+            return
         # Commands are not sensor samples: the newest one is what is applied, whatever its stamp source
         # (the MPC stamps brakes with its clock and steps with odometry stamps).
         now = self._now_ns() if self.options.wheel_input == "joint_states" else None

@@ -33,7 +33,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, unwrap
-from mwmr_control.input_gate import OdometrySample, ReferenceSample
+from mwmr_control.input_gate import OdometrySample, ReferenceSample, WheelSample
 
 #: Encapsulation header bytes: CDR version 1, little endian.
 CDR_LE = b"\x00\x01"
@@ -102,6 +102,19 @@ class _Reader:
             return raw[:-1].decode("utf-8") if n else ""
         except UnicodeDecodeError as exc:
             raise MalformedMessage(f"string is not UTF-8: {exc}") from exc
+
+    def doubles(self) -> list[float]:
+        """A ``float64[]`` sequence."""
+        n = self.count(8)
+        if not n:
+            return []
+        self.align(8)
+        try:
+            values = struct.unpack_from(f"<{n}d", self.data, self.pos)
+        except struct.error as exc:
+            raise MalformedMessage(f"message ends early at byte {self.pos} of {len(self.data)}") from exc
+        self.pos += 8 * n
+        return list(values)
 
     def skip(self, nbytes: int, align: int) -> None:
         self.align(align)
@@ -321,3 +334,26 @@ def odometry_from_cdr(data: bytes) -> OdometrySample:
     x, y, _z, qx, qy, qz, qw = r.unpack(r.s.seven_doubles, 8)
     r.skip(8 * (36 + 6 + 36), 8)  # pose covariance, twist, twist covariance: present, not used
     return OdometrySample(sec * NS_PER_S + nanosec, frame_id, child_frame_id, x, y, qx, qy, qz, qw)
+
+
+# ---------------------------------------------------------------------- wheels
+def wheel_sample_from_cdr(data: bytes) -> WheelSample:
+    """A serialized ``sensor_msgs/JointState`` as the gate's wheel sample (names, velocities, positions).
+
+    Efforts are skipped (their length is checked); ``header.frame_id`` is not used.
+    """
+    if not is_cdr1_le(data):
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+
+        from mwmr_control.nodes.conversions import wheel_sample
+
+        return wheel_sample(_deserialize(deserialize_message, data, JointState))
+    r = _Reader(data)
+    sec, nanosec = r.unpack(r.s.time, 4)
+    r.string()  # frame_id
+    names = [r.string() for _ in range(r.count(4))]
+    position = r.doubles()
+    velocity = r.doubles()
+    r.doubles()  # effort
+    return WheelSample(sec * NS_PER_S + nanosec, names, velocity, position)

@@ -63,6 +63,7 @@ from mwmr_control.nodes.params import (
     refuse_unknown_parameters,
 )
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
+from mwmr_control.nodes.wire import MalformedMessage, wheel_sample_from_cdr
 from mwmr_sim.nodes.options import PLANT_NODE, PlantNodeOptions
 from mwmr_sim.plant import PlantConfig
 from mwmr_sim.scenario import load_scenario
@@ -111,7 +112,8 @@ class PlantNode(ExplainedParameters, Node):
         self.truth_pub = self.create_publisher(Odometry, "sim/ground_truth", qos)
         self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
         if self.options.command_input == "wheels":
-            self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos)
+            # Raw CDR read by mwmr_control.nodes.wire: the command is on the lockstep loop's critical path.
+            self.command_sub = self.create_subscription(JointState, "wheel_commands", self._on_command, qos, raw=True)
         else:  # a base that takes a body twist: its driver turns it into wheel speeds with its own geometry
             self._jv = body_to_wheel_jacobian(scenario.robot)
             self.command_sub = self.create_subscription(TwistStamped, "cmd_vel", self._on_twist, qos)
@@ -191,8 +193,13 @@ class PlantNode(ExplainedParameters, Node):
             return
         self._apply_command(stamp, self._jv @ body)
 
-    def _on_command(self, msg: JointState) -> None:
-        parsed = valid_wheels(msg, self.wheel_joints, self.get_logger(), "wheel command")
+    def _on_command(self, data: bytes) -> None:
+        try:
+            sample = wheel_sample_from_cdr(data)
+        except MalformedMessage as exc:
+            self.get_logger().error(f"ignoring a wheel command that does not decode: {exc}", throttle_duration_sec=5.0)
+            return
+        parsed = valid_wheels(sample, self.wheel_joints, self.get_logger(), "wheel command")
         if parsed is None:
             return
         self._apply_command(*parsed)
