@@ -24,6 +24,7 @@ bench:
 	.venv/bin/python benchmarks/bench_peers.py
 	.venv/bin/python benchmarks/bench_latency.py --lockstep
 	.venv/bin/python benchmarks/bench_latency.py --stages --blocks 2
+	.venv/bin/python benchmarks/bench_latency.py --rt-priority 20 --blocks 3
 	.venv/bin/python benchmarks/bench_lockstep_floor.py --recorder --clock
 	.venv/bin/python benchmarks/bench_recorder.py
 

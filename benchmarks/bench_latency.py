@@ -20,7 +20,11 @@ process's CPU share, the time from launch to the first wheel command, and the lo
 ``--lockstep`` also runs ``mwmr sim`` on the 160 s rectangle and prints its real-time factor
 (run time as ``mwmr sim`` reports it; target >= 40x) and its start-up (target <= 2 s).
 
-Usage: ``.venv/bin/python benchmarks/bench_latency.py [--blocks 4] [--block-s 12] [--lockstep] [--stages]``
+Usage: ``.venv/bin/python benchmarks/bench_latency.py [--blocks 4] [--block-s 12] [--lockstep] [--stages]
+[--rt-priority 20]``
+
+``--rt-priority P`` measures the floor and the pipeline under SCHED_FIFO as ``mwmr sim --realtime
+--rt-priority P`` runs the nodes (the observer and the recorder 10 lower).
 
 The nodes run as they ship: rclpy's EventsExecutor (``MWMR_EXECUTOR=single`` for the
 SingleThreadedExecutor), the recorder at nice 10 (as ``mwmr sim --realtime``), the
@@ -407,13 +411,25 @@ def main() -> int:
     parser.add_argument("--fifo", type=int, default=0, metavar="PRIO",
                         help="run everything (this probe, the echo, the five nodes) under SCHED_FIFO PRIO: numbers "
                              "independent of other load on a shared machine (needs CAP_SYS_NICE)")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="PRIO",
+                        help="as mwmr sim --realtime --rt-priority PRIO: --fifo PRIO (the floor too) with the "
+                             "observer and the recorder that many steps lower as mwmr sim starts them")
     args = parser.parse_args()
     if args.echo:
         return echo_main()
+    if args.rt_priority:
+        from mwmr_sim.tools.sim import OFF_PATH_PRIORITY_STEP
+
+        args.fifo = args.rt_priority
+        args.nice += [f"{node}={step}" for node, step in OFF_PATH_PRIORITY_STEP.items()]
     import rclpy  # noqa: F401 - PyPI ROS wheels re-execute the process once on import: do it first
 
     if args.fifo:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))  # inherited by every child
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))  # inherited by every child
+        except PermissionError as exc:
+            print(f"skipped: SCHED_FIFO {args.fifo} not permitted for this user ({exc})")
+            return 0
         print(f"scheduling: SCHED_FIFO {args.fifo} for the probe, the echo and the nodes")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} "
           f"{os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}", flush=True)

@@ -78,3 +78,42 @@ def test_ctrl_c_stops_every_child(tmp_path):
     assert sim.returncode == 130
     assert "Traceback" not in stderr
     assert gone(kids)
+
+
+def run_sim(tmp_path: Path, *extra: str, timeout: float = 180.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mwmr_sim.tools.cli", "sim", "--out", str(tmp_path / "out"),
+                           "--domain-id", str(next_domain_id()), "--quiet", "--no-plots", *extra],
+                          cwd=REPO, capture_output=True, text=True, timeout=timeout)
+
+
+def test_realtime_sim_runs_to_the_end(tmp_path):
+    # Real time: the reference node runs on its timer and never subscribes to odom; discovery must not wait for it.
+    result = run_sim(tmp_path, "--realtime", "--duration", "3")
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert "real-time factor" in result.stdout and (tmp_path / "out" / "metrics.json").exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (("--rt-priority", "20"), "without --realtime"),
+    (("--realtime", "--rt-priority", "99"), "allowed 1 to 98"),
+    (("--realtime", "--rt-priority", "0"), "allowed 1 to 98"),
+])
+def test_rt_priority_refuses_what_it_cannot_do(tmp_path, extra, message):
+    result = run_sim(tmp_path, "--duration", "3", *extra, timeout=60.0)
+    assert result.returncode == 2 and message in result.stderr, result.stderr[-2000:]
+    assert not (tmp_path / "out" / "logs").exists()  # nothing started
+
+
+def test_rt_priority_runs_the_nodes_under_sched_fifo(tmp_path):
+    from mwmr_sim.tools.processes import fifo_permitted
+
+    refused = fifo_permitted(20)
+    if refused is not None:
+        pytest.skip(f"SCHED_FIFO not permitted here: {refused}")
+    result = run_sim(tmp_path, "--realtime", "--rt-priority", "20", "--duration", "3")
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    line = next(x for x in result.stdout.splitlines() if x.startswith("[mwmr sim] scheduling:"))
+    # Read back from the running processes: the loop's path at 20, the observer and the recorder 10 lower.
+    for node, priority in [("plant_node", 20), ("reference_node", 20), ("mpc_node", 20), ("observer_node", 10),
+                           ("recorder_node", 10)]:
+        assert f"{node} SCHED_FIFO {priority}" in line, line

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import signal
 import subprocess
@@ -65,14 +66,44 @@ class Child:
             return ""
 
 
-def start_child(name: str, argv: list[str], env: dict[str, str], log_dir: Path) -> Child:
-    """Start ``argv`` with its stdout and stderr in ``log_dir/<name>.log``."""
+def start_child(name: str, argv: list[str], env: dict[str, str], log_dir: Path,
+                fifo_priority: int | None = None) -> Child:
+    """Start ``argv`` with its stdout and stderr in ``log_dir/<name>.log``.
+
+    With ``fifo_priority`` the process starts under SCHED_FIFO at that priority (set before exec, so
+    every thread it creates, DDS's included, inherits it); check :func:`fifo_permitted` first.
+    """
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / f"{name}.log"
     log = open(log_path, "w")
+    setup = _die_with_parent if fifo_priority is None else functools.partial(_fifo_child, fifo_priority)
     process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                               preexec_fn=_die_with_parent)
+                               preexec_fn=setup)
     return Child(name, process, log_path, log)
+
+
+def _fifo_child(priority: int) -> None:  # runs in the child before exec
+    _die_with_parent()
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+
+def fifo_permitted(priority: int) -> str | None:
+    """None when this user may run a process under SCHED_FIFO at ``priority``; else why not (one line)."""
+    probe = subprocess.run([sys.executable, "-c", "import os, sys; os.sched_setscheduler(0, os.SCHED_FIFO, "
+                            f"os.sched_param({int(priority)}))"], capture_output=True, text=True)
+    if probe.returncode == 0:
+        return None
+    return (probe.stderr.strip().splitlines() or ["failed"])[-1]
+
+
+def scheduling_of(pid: int) -> str:
+    """``"SCHED_FIFO 20"`` / ``"SCHED_OTHER nice 10"``: how a running process is scheduled."""
+    policy = os.sched_getscheduler(pid)
+    if policy == os.SCHED_FIFO:
+        return f"SCHED_FIFO {os.sched_getparam(pid).sched_priority}"
+    names = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_RR: "SCHED_RR", os.SCHED_BATCH: "SCHED_BATCH",
+             os.SCHED_IDLE: "SCHED_IDLE"}
+    return f"{names.get(policy, str(policy))} nice {os.getpriority(os.PRIO_PROCESS, pid)}"
 
 
 def node_command(module: str, params_files: list[Path], extra: list[str] = ()) -> list[str]:

@@ -28,7 +28,15 @@ from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import CONTROLLER_TO_OBSERVER
 from mwmr_sim.ros_yaml import config_parameters, dump_parameters
 from mwmr_sim.scenario import Scenario, load_scenario
-from mwmr_sim.tools.processes import Child, node_command, private_ros_env, start_child, stop_children
+from mwmr_sim.tools.processes import (
+    Child,
+    fifo_permitted,
+    node_command,
+    private_ros_env,
+    scheduling_of,
+    start_child,
+    stop_children,
+)
 
 NODES = {
     "plant_node": "mwmr_sim.nodes.plant_node",
@@ -37,13 +45,18 @@ NODES = {
     "mpc_node": "mwmr_control.nodes.mpc_node",
 }
 
-def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels") -> list[tuple[str, str, tuple[str, ...]]]:
-    """(topic, publishing node, subscribing nodes) that must be discovered before the first step."""
+def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels",
+                   lockstep: bool = True) -> list[tuple[str, str, tuple[str, ...]]]:
+    """(topic, publishing node, subscribing nodes) that must be discovered before the first step.
+
+    The reference node reads the odometry only in lockstep (it publishes the horizon of each sample);
+    in real time it runs on its own timer.
+    """
     encoders = observer_wheel_input == "encoders"
     twist = command_interface == "twist"
     wheel_readers = (() if twist else ("plant_node",)) + (() if encoders else ("observer_node",))
     return [
-        ("/odom", "plant_node", ("observer_node", "mpc_node", "reference_node")),
+        ("/odom", "plant_node", ("observer_node", "mpc_node") + (("reference_node",) if lockstep else ())),
         *([("/wheel_commands", "mpc_node", wheel_readers)] if wheel_readers else []),
         *([("/cmd_vel", "mpc_node", ("plant_node",))] if twist else []),
         *([("/joint_states", "plant_node", ("observer_node",))] if encoders else []),
@@ -55,6 +68,11 @@ def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels")
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
 #: nice increment of the recorder in real-time mode (benchmarks/bench_latency.py measures with it).
 REALTIME_RECORDER_NICENESS = 10
+#: ``--rt-priority P``: these nodes run at P - this under SCHED_FIFO; they are not on the real-time odometry ->
+#: command path (the MPC uses the newest estimate; the recorder only records). Measured by
+#: benchmarks/bench_latency.py --rt-priority: median 0.77-0.85 ms above the floor, against 1.14-1.15 ms with all
+#: five nodes at P and 1.3-1.95 ms under the normal scheduler.
+OFF_PATH_PRIORITY_STEP = {"observer_node": 10, "recorder_node": 10}
 DISCOVERY_TIMEOUT_S = 60.0
 RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/cmd_vel", "/reference/trajectory", "/reference/odom",
             "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth", "/mpc/torque", "/mpc/status",
@@ -118,6 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "body twist (TwistStamped on cmd_vel, as mecanum_drive_controller takes)")
     parser.add_argument("--realtime", action="store_true",
                         help="real-time mode: the plant steps on a wall timer instead of waiting for commands")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="PRIO",
+                        help="with --realtime: run the nodes under SCHED_FIFO at PRIO (1-98), the observer and the "
+                             "recorder 10 lower (they are off the odometry -> command path), as a real base's "
+                             "control nodes often run (chrt -f); needs root, CAP_SYS_NICE or an rtprio limit")
     parser.add_argument("--out", type=Path, default=Path("runs/sim"), help="output folder (logs, params, report)")
     parser.add_argument("--record", type=Path, default=None, help="MCAP file (default: <out>/run.mcap)")
     parser.add_argument("--overwrite", action="store_true", help="delete an existing --record file first")
@@ -206,6 +228,7 @@ class SimPlan:
     param_files: dict[str, list[Path]]
     env: dict[str, str]
     command_interface: str = "wheels"
+    fifo_priorities: dict[str, int] | None = None  # SCHED_FIFO priority per node (--rt-priority), or None
 
 
 @dataclass
@@ -226,6 +249,17 @@ def prepare(args: argparse.Namespace) -> SimPlan:
     if duration <= 0:
         raise ConfigError(f"--duration {duration} is invalid: allowed > 0")
     lockstep = not args.realtime
+    fifo = None
+    if args.rt_priority is not None:
+        fifo = fifo_priorities(args.rt_priority)
+        if lockstep:
+            raise ConfigError(f"--rt-priority {args.rt_priority} is invalid without --realtime: lockstep runs as fast "
+                              "as it can, and five busy SCHED_FIFO processes would starve the machine")
+        refused = fifo_permitted(args.rt_priority)
+        if refused is not None:
+            raise ConfigError(f"--rt-priority {args.rt_priority}: SCHED_FIFO not permitted for this user ({refused}); "
+                              "run as root, give the user CAP_SYS_NICE, or an rtprio limit of at least "
+                              f"{args.rt_priority} (ulimit -r; /etc/security/limits.conf)")
     out: Path = args.out
     record: Path = args.record or out / "run.mcap"
     if record.exists():
@@ -257,14 +291,23 @@ def prepare(args: argparse.Namespace) -> SimPlan:
             if candidate.exists():
                 param_files[node].append(candidate)
     return SimPlan(scenario, scenario_path, args.controller, lockstep, duration, out, record, param_files,
-                   private_ros_env(args.domain_id), args.command_interface)
+                   private_ros_env(args.domain_id), args.command_interface, fifo)
+
+
+def fifo_priorities(priority: int) -> dict[str, int]:
+    """SCHED_FIFO priority of each node under ``--rt-priority priority``; refuses a priority outside 1..98."""
+    if not 1 <= priority <= 98:
+        raise ConfigError(f"--rt-priority {priority} is invalid: allowed 1 to 98 (SCHED_FIFO priorities; 99 is "
+                          "the kernel's own)")
+    return {node: max(1, priority - OFF_PATH_PRIORITY_STEP.get(node, 0)) for node in ("recorder_node", *NODES)}
 
 
 def launch(plan: SimPlan) -> list[Child]:
     """Start the recorder and the four nodes, each its own process with its log file."""
     log_dir = plan.out / "logs"
     modules = {"recorder_node": RECORDER_MODULE, **NODES}
-    return [start_child(node, node_command(module, plan.param_files[node]), plan.env, log_dir)
+    fifo = plan.fifo_priorities or {}
+    return [start_child(node, node_command(module, plan.param_files[node]), plan.env, log_dir, fifo.get(node))
             for node, module in modules.items()]
 
 
@@ -276,7 +319,7 @@ def wait_for_discovery(monitor: "_Monitor", children: list[Child], plan: SimPlan
         monitor.spin_once(0.05)
         _raise_if_dead(children)
         missing = monitor.missing_endpoints(loop_endpoints(plan.scenario.loop.observer_wheel_input,
-                                                           plan.command_interface), recording=True)
+                                                           plan.command_interface, plan.lockstep), recording=True)
         if not missing:
             return
         if time.monotonic() > deadline:
@@ -338,6 +381,9 @@ def run_sim(args: argparse.Namespace) -> tuple[int, dict[str, Any] | None]:
         print(f"[mwmr sim] {plan.scenario.name} run {plan.scenario.run_index}, controller {plan.controller}, "
               f"{'lockstep' if plan.lockstep else 'real-time'}, {plan.duration_s:.1f} s simulated; ROS_DOMAIN_ID="
               f"{plan.env['ROS_DOMAIN_ID']} (localhost only); logs in {plan.out / 'logs'}", flush=True)
+        if plan.fifo_priorities:  # read back from the processes, not restated from the plan
+            print("[mwmr sim] scheduling: " + ", ".join(f"{c.name} {scheduling_of(c.process.pid)}" for c in children),
+                  flush=True)
         wait_for_discovery(monitor, children, plan)
         monitor.send_start()
         run_started = time.monotonic()
