@@ -4,6 +4,9 @@
         namespace:=robot1 odom:=/robot1/odometry/filtered joint_states:=/robot1/joint_states \\
         wheel_commands:=/robot1/wheel_cmd mpc_params:=/path/my_mpc.yaml observer_params:=/path/my_observer.yaml
 
+    # the MPC under SCHED_FIFO 50 (the observer at 40), as a control loop usually runs:
+    ros2 launch mwmr_control mwmr_real_base.launch.py rt_priority:=50
+
     # a base that takes a body twist (mecanum_drive_controller ~/reference, Ridgeback-style cmd_vel):
     ros2 launch mwmr_control mwmr_real_base.launch.py twist_output:=twist_stamped \\
         cmd_vel:=/mecanum_drive_controller/reference
@@ -39,7 +42,16 @@ ARGUMENTS = (
     ("twist_output", "none", "none, twist_stamped or twist"),
     ("wheel_input", "joint_states", "the observer's wheel input: joint_states (measured) or commands"),
     ("use_sim_time", "false", "use /clock"),
+    ("rt_priority", "0", "SCHED_FIFO priority of mpc_node (1-98; the observer 10 lower, as mwmr sim --rt-priority); "
+                         "0: the normal scheduler. Needs root, CAP_SYS_NICE or an rtprio limit"),
 )
+#: The observer runs this many SCHED_FIFO steps below the MPC (it is off the odometry -> command path).
+OBSERVER_PRIORITY_STEP = 10
+
+
+def _prefix(priority: int) -> dict:
+    """``Node`` keyword for a process under SCHED_FIFO at ``priority`` (none for 0)."""
+    return {"prefix": f"chrt -f {priority}"} if priority > 0 else {}
 
 
 def _nodes(context, *args, **kwargs):
@@ -47,6 +59,9 @@ def _nodes(context, *args, **kwargs):
     share = get_package_share_directory(PACKAGE)
     value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     common = {"use_sim_time": value["use_sim_time"].lower() == "true"}
+    priority = int(value["rt_priority"])
+    if not 0 <= priority <= 98:
+        raise ValueError(f"rt_priority:={priority} is invalid: allowed 0 (off) or 1 to 98")
 
     def params(node: str, given: str, extra: dict) -> list:
         return [given or os.path.join(share, "config", f"{node}.yaml"), {**common, **extra}]
@@ -57,12 +72,14 @@ def _nodes(context, *args, **kwargs):
                                            {"wheel_input": value["wheel_input"]}),
         remappings=[("odom", value["odom"]), ("joint_states", value["joint_states"]),
                     ("wheel_commands", value["wheel_commands"])],
+        **_prefix(max(1, priority - OBSERVER_PRIORITY_STEP) if priority else 0),
     )
     mpc = Node(
         package=PACKAGE, executable="mpc_node", name="mpc_node", namespace=value["namespace"], output="screen",
         parameters=params("mpc_node", value["mpc_params"], {"twist_output": value["twist_output"]}),
         remappings=[("odom", value["odom"]), ("wheel_commands", value["wheel_commands"]),
                     ("controller_commands", value["controller_commands"]), ("cmd_vel", value["cmd_vel"])],
+        **_prefix(priority),
     )
     return [observer, mpc]
 

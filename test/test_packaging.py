@@ -195,6 +195,11 @@ def test_real_base_launch_file_starts_only_observer_and_mpc_with_the_given_topic
     assert ("wheel_commands", "/robot1/wheel_cmd") in observer.kwargs["remappings"]
     scripts = console_scripts()
     assert all(n.kwargs["executable"] in scripts for n in custom)
+    assert all("prefix" not in n.kwargs for n in nodes)  # the normal scheduler unless asked
+    observer, mpc = launch_actions(path, {"rt_priority": "50"})
+    assert mpc.kwargs["prefix"] == "chrt -f 50" and observer.kwargs["prefix"] == "chrt -f 40"
+    with pytest.raises(ValueError, match="allowed 0"):
+        launch_actions(path, {"rt_priority": "99"})
 
 
 def test_package_xml_names_only_keys_that_exist():
