@@ -18,6 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mwmr_control.compensation import WheelLimits
+from mwmr_control.input_gate import GateConfig
 from mwmr_control.model import MecanumParams
 from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.observers import OBSERVERS, observer_config
@@ -104,6 +105,23 @@ class Scenario:
         return int(round(self.duration_s / self.sample_time_s))
 
 
+def check_odometry_age(plant: PlantConfig, sample_time_s: float) -> None:
+    """Refuse a plant whose newest odometry can be older than the controller's ``odom_timeout_s``.
+
+    A real-time controller (and a real base) brakes on such samples; lockstep and batch runs have no
+    wall clock to age them by and would track on them, so a run could not mean the same in both. The
+    newest delivered sample is at most the delay plus its jitter plus one sample period old.
+    """
+    timeout = GateConfig().odom_timeout_s
+    period = 1.0 / plant.odom_rate_hz if plant.odom_rate_hz > 0 else sample_time_s
+    worst = plant.odom_delay_s + plant.odom_delay_jitter_s + period
+    if worst >= timeout:
+        raise ConfigError(f"plant.odom_delay_s = {plant.odom_delay_s!r} is invalid: with odom_delay_jitter_s "
+                          f"{plant.odom_delay_jitter_s} and a {period:g} s sample period the newest odometry can be "
+                          f"{worst:.3g} s old; allowed < {timeout} s in total (the controller's odom_timeout_s, "
+                          "beyond which it brakes)")
+
+
 def load_scenario(name_or_path: str | Path, run_index: int = 1, overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Read and validate a scenario for run ``run_index``.
 
@@ -139,6 +157,7 @@ def scenario_from_mapping(
     limits = config_from_mapping(WheelLimits, source.get("limits"), "limits")
     plant = config_from_mapping(PlantConfig, source.get("plant"), "plant")
     samples_per_period(plant, sample_time)  # the odometry rate must fit the control period
+    check_odometry_age(plant, sample_time)
     loop = config_from_mapping(LoopConfig, source.get("loop"), "loop")
     observer_values = dict(source.get("observers") or {})
     for key in observer_values:

@@ -331,3 +331,23 @@ def test_realistic_scenario_is_case_2_with_the_issue_values():
     assert (p.wheel_lag_time_constant_s, p.drive_acceleration_limit_rad_s2) == (0.05, 10.0)
     assert p.odom_delay_jitter_s > 0 and p.slip_rate_hz > 0
     assert load_scenario("s_shape").plant == PlantConfig()
+
+
+def test_a_plant_whose_odometry_can_outlive_the_controllers_timeout_is_refused(tmp_path):
+    import yaml
+
+    from mwmr_control.validation import ConfigError
+    from mwmr_sim.scenario import load_scenario
+    from mwmr_control.share import resolve_scenario_path
+
+    source = yaml.safe_load(resolve_scenario_path("realistic").read_text())
+    # realistic: 50 Hz odometry, so the newest sample is up to delay + jitter + 0.02 s old.
+    for delay, jitter, accepted in [(0.3, 0.05, True), (0.47, 0.02, False), (0.35, 0.2, False)]:
+        source["plant"]["odom_delay_s"], source["plant"]["odom_delay_jitter_s"] = delay, jitter
+        path = tmp_path / "scenario.yaml"
+        path.write_text(yaml.safe_dump(source))
+        if accepted:
+            assert load_scenario(path, 1).plant.odom_delay_s == delay
+        else:
+            with pytest.raises(ConfigError, match="plant.odom_delay_s .* allowed < 0.5 s"):
+                load_scenario(path, 1)
