@@ -350,6 +350,19 @@ class InputGate:
         self._accept_stamp("wheels", s.stamp_ns)
         return Verdict(R.OK, wheels)
 
+    def judge_encoder_speeds(self, speeds: np.ndarray) -> Verdict:
+        """Mean wheel speeds [rad/s] (4,) from encoder positions: the limits a measured velocity has.
+
+        An encoder that wraps, resets or glitches shows as a position jump, i.e. an absurd mean speed
+        between two odometry stamps; the caller then uses the measured velocities instead.
+        """
+        w = np.asarray(speeds, dtype=float)
+        if w.shape != (4,) or not np.isfinite(w).all():
+            return Verdict("wheels_non_finite")
+        if np.abs(w).max() > self.config.wheel_speed_factor * self.envelope.max_wheel_speed_rad_s:
+            return Verdict("wheels_implausible")
+        return Verdict(R.OK, w)
+
 
 def horizon_covers(reference: ReferenceSample, time_ns: int, sample_time_s: float) -> bool:
     """True while ``time_ns`` lies within the horizon (its last point plus one period)."""

@@ -141,6 +141,7 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
         observer.reset(np.asarray(scenario.loop.observer_initial_pose, dtype=float))
     use_encoders = scenario.loop.observer_wheel_input == "encoders"
     encoders = EncoderHistory()
+    newest_velocities: np.ndarray | None = None  # of the newest joint sample (encoders)
     tracker = build_tracker(scenario)
     gate = InputGate(GateConfig(), scenario.robot, scenario.limits)
     stepper = ObserverStepper()
@@ -180,8 +181,12 @@ def run_closed_loop(scenario: Scenario, controller: str, steps: int | None = Non
                 if use_encoders:
                     for joint in seen.joint_samples:
                         encoders.add(joint.stamp_ns, joint.wheel_positions)
+                        newest_velocities = np.asarray(joint.wheel_velocities, dtype=float)
                     if previous_stamp is not None:
                         measured = encoders.mean_speeds(previous_stamp, sample.stamp_ns)
+                        if measured is not None and not gate.judge_encoder_speeds(measured).accepted:
+                            # An encoder jump: the newest measured velocities, as observer_node does.
+                            measured = newest_velocities if newest_velocities is not None else np.zeros(4)
                         wheel_input = applied if measured is None else measured
                 decision = stepper.step(sample.stamp_ns)
                 # A (re)start takes the sample as z_hat(0) (or keeps a preset one): dt is then T.

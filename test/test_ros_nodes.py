@@ -229,3 +229,45 @@ def test_qos_is_overridable_with_the_standard_parameters(node_processes, probe_f
                                         probe.node.get_subscriptions_info_by_topic("/odom")), 30.0)
     info = next(i for i in probe.node.get_subscriptions_info_by_topic("/odom") if i.node_name == "mpc_node")
     assert info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+
+
+def test_an_encoder_jump_does_not_reach_the_observer(node_processes, probe_factory):
+    """wheel_input joint_states: encoder positions that jump (a wrap, a driver restart) would be a mean speed of
+    10^4 rad/s over one period; the observer uses the measured velocities instead and says so. Two observers
+    (namespaces /clean and /jump) get the same samples but for the jump: their estimates are the same."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    domain = next_domain_id()
+    for ns in ("clean", "jump"):
+        node_processes("mwmr_control.nodes.observer_node", "-p", "lockstep:=true", "-p", "wheel_input:=joint_states",
+                       "-p", "diagnostics_period_s:=0.2", "-r", f"__ns:=/{ns}", domain_id=domain)
+    probe = probe_factory(domain)
+    qos = contract_qos(True)
+    pubs, estimates = {}, {"clean": [], "jump": []}
+    for ns in estimates:
+        pubs[ns] = (probe.node.create_publisher(Odometry, f"/{ns}/odom", qos),
+                    probe.node.create_publisher(JointState, f"/{ns}/joint_states", qos))
+        probe.node.create_subscription(TwistStamped, f"/{ns}/disturbance_estimate",
+                                       lambda m, ns=ns: estimates[ns].append(
+                                           (m.twist.linear.x, m.twist.linear.y, m.twist.angular.z)), qos)
+    counts = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: counts.extend(
+        kv.value for s in m.status for kv in s.values if kv.key == "count wheels_implausible"), 10)
+    assert probe.spin_until(lambda: all(o.get_subscription_count() and j.get_subscription_count()
+                                        for o, j in pubs.values()), 30.0)
+    speeds = np.array([1.0, 1.2, 0.8, 1.0])
+    for k in range(30):
+        stamp = (k + 1) * 100_000_000
+        for ns, (odom_pub, joint_pub) in pubs.items():
+            positions = speeds * 0.1 * k + (1000.0 if ns == "jump" and k >= 15 else 0.0)
+            msg = make_joint_state(stamp, DEFAULT_WHEEL_JOINTS, velocity=speeds)
+            msg.position = [float(p) for p in positions]
+            joint_pub.publish(msg)
+            odom_pub.publish(make_odometry(stamp, np.array([0.01 * k, 0.0, 0.0]), np.zeros(3)))
+        probe.spin_for(0.01)
+    assert probe.spin_until(lambda: len(estimates["clean"]) >= 29 and len(estimates["jump"]) >= 29, 15.0)
+    assert probe.spin_until(lambda: any(int(c) >= 1 for c in counts), 10.0), counts
+    np.testing.assert_allclose(estimates["jump"], estimates["clean"], atol=1e-9)

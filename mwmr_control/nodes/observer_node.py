@@ -178,12 +178,21 @@ class ObserverNode(ExplainedParameters, Node):
 
         With ``joint_states`` the mean speed between the two odometry stamps
         from the encoder positions (interpolated between joint states); the
-        newest measured velocities when the positions do not cover the interval.
+        newest measured velocities when the positions do not cover the interval
+        (real time) or give a speed no wheel can have (an encoder jump).
         """
         if self.options.wheel_input != "joint_states" or self._last_stamp is None:
             return fallback
         measured = self._encoders.mean_speeds(self._last_stamp, stamp)
-        return measured if measured is not None else fallback
+        if measured is None:
+            return fallback
+        verdict = self.gate.judge_encoder_speeds(measured)
+        if verdict.accepted:
+            return verdict.value
+        # An encoder jump: the newest measured velocities stand in (the batch runner does the same).
+        self.diagnostics.count(verdict.reason)
+        self.diagnostics.set("inputs", verdict.reason, f"encoder speeds rejected: {verdict.reason}")
+        return self._wheels if self._wheels is not None else np.zeros(4)
 
     def _drain(self) -> None:
         """Lockstep: process buffered odometry in stamp order once its wheel input is known.
