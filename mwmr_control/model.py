@@ -388,23 +388,6 @@ class NominalDynamics:
         w = np.asarray(wheel_speeds, dtype=float)
         return f * np.tanh(w / STATIC_FRICTION_SMOOTHING_RAD_S) if f > 0.0 else np.zeros_like(w)
 
-    def friction_torque(self, wheel_speeds: np.ndarray) -> np.ndarray:
-        """Nominal friction torque ``D_theta w + f tanh(w / w_s)`` (4,) [N m]."""
-        p = self.params
-        torque = p.viscous_friction_n_m_s * wheel_speeds
-        if p.static_friction_n_m > 0.0:
-            torque = torque + p.static_friction_n_m * np.tanh(wheel_speeds / STATIC_FRICTION_SMOOTHING_RAD_S)
-        return torque
-
-    def static_friction_drift(self, phi: float, wheel_speeds: np.ndarray, sample_time_s: float) -> np.ndarray:
-        """Affine term (6,) the Coulomb friction adds to ``x_{k+1}`` over one sample."""
-        p = self.params
-        drift = np.zeros(6)
-        if p.static_friction_n_m > 0.0:
-            coulomb = p.static_friction_n_m * np.tanh(wheel_speeds / STATIC_FRICTION_SMOOTHING_RAD_S)
-            drift[3:6] = -sample_time_s * rotation(phi) @ self.jr @ self.inertia_inv @ coulomb
-        return drift
-
     def integrate_wheel_speeds(
         self, wheel_speeds: np.ndarray, torques: np.ndarray, sample_time_s: float
     ) -> np.ndarray:
