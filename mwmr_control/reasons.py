@@ -92,6 +92,8 @@ ODOM_JUMP = _add("odom_jump", "odometry pose moved further than the base can in 
                  "pose_jump_margin_m)", _INPUT_ACTIONS["odom"], "error")
 REFERENCE_MALFORMED = _add("reference_malformed", "reference bytes that do not decode as "
                            "trajectory_msgs/MultiDOFJointTrajectory", _INPUT_ACTIONS["reference"], "error")
+ESTIMATE_MALFORMED = _add("estimate_malformed", "estimate bytes that do not decode as geometry_msgs/TwistStamped",
+                          _INPUT_ACTIONS["estimate"], "error")
 REFERENCE_EMPTY = _add("reference_empty", "reference without points, or a point without a transform",
                        _INPUT_ACTIONS["reference"], "error")
 REFERENCE_QUATERNION = _add("reference_quaternion", "a reference orientation is not a unit quaternion",

@@ -248,3 +248,21 @@ def test_joint_state_reader_equals_the_message_path():
 
     whole = [cut for cut in range(4, len(data) + 1) if parses(cut)]
     assert whole == list(range(whole[0], len(data) + 1)) and len(data) - whole[0] < 8
+
+
+def test_estimate_reader_equals_the_message_path():
+    from mwmr_control.nodes.conversions import estimate_sample, make_twist_stamped
+    from mwmr_control.nodes.wire import estimate_from_cdr
+
+    rng = random.Random(11)
+    for _ in range(300):
+        msg = make_twist_stamped(rng.randint(0, (2**31 - 1) * 10**9), np.array([_value(rng) for _ in range(3)]),
+                                 rng.choice(STRINGS))
+        msg.twist.linear.z, msg.twist.angular.x, msg.twist.angular.y = _value(rng), _value(rng), _value(rng)
+        a, b = estimate_from_cdr(serialize_message(msg)), estimate_sample(msg)
+        assert (a.stamp_ns, a.frame_id) == (b.stamp_ns, b.frame_id)
+        np.testing.assert_array_equal(a.vector, b.vector)
+    data = serialize_message(msg)
+    for cut in range(4, len(data)):
+        with pytest.raises(MalformedMessage):
+            estimate_from_cdr(data[:cut])

@@ -53,7 +53,6 @@ from mwmr_control.model import MecanumParams
 from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.nodes.conversions import (
     contract_qos,
-    estimate_sample,
     DiagnosticsWriter,
     JointStateWriter,
     ns_to_stamp,
@@ -62,7 +61,7 @@ from mwmr_control.nodes.diagnostics import LEVELS, DiagnosticsReporter
 from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
-from mwmr_control.nodes.wire import MalformedMessage, odometry_from_cdr, reference_from_cdr
+from mwmr_control.nodes.wire import MalformedMessage, estimate_from_cdr, odometry_from_cdr, reference_from_cdr
 from mwmr_control.reference import resample_horizon
 from mwmr_control.stepping import ExactStampSync
 from mwmr_control.tracker import TrackerOutput, TrackingController
@@ -104,7 +103,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self.create_subscription(MultiDOFJointTrajectory, "reference/trajectory", self._guarded(self._on_reference),
                                  qos, qos_overriding_options=overridable, raw=True)
         self.create_subscription(TwistStamped, "disturbance_estimate", self._guarded(self._on_estimate), qos,
-                                 qos_overriding_options=overridable)
+                                 qos_overriding_options=overridable, raw=True)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(Bool, "emergency_stop", self._guarded(self._on_emergency_stop), latched)
@@ -270,11 +269,16 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         if self.lockstep:
             self._lockstep_put("reference", verdict.value.stamp_ns, verdict.value)
 
-    def _on_estimate(self, msg: TwistStamped) -> None:
+    def _on_estimate(self, data: bytes) -> None:
         self.diagnostics.arrived("disturbance_estimate")
         if self.gate is None:
             return
-        sample = estimate_sample(msg)
+        try:
+            sample = estimate_from_cdr(data)
+        except MalformedMessage as exc:
+            self.diagnostics.count(R.ESTIMATE_MALFORMED)
+            self.diagnostics.set("inputs", R.ESTIMATE_MALFORMED, f"estimate rejected: {exc}")
+            return
         verdict = self.gate.judge_estimate(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
         if not verdict.accepted:

@@ -33,7 +33,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, unwrap
-from mwmr_control.input_gate import OdometrySample, ReferenceSample, WheelSample
+from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
 
 #: Encapsulation header bytes: CDR version 1, little endian.
 CDR_LE = b"\x00\x01"
@@ -357,3 +357,20 @@ def wheel_sample_from_cdr(data: bytes) -> WheelSample:
     velocity = r.doubles()
     r.doubles()  # effort
     return WheelSample(sec * NS_PER_S + nanosec, names, velocity, position)
+
+
+# ------------------------------------------------------------------- estimate
+def estimate_from_cdr(data: bytes) -> EstimateSample:
+    """A serialized ``geometry_msgs/TwistStamped`` (the disturbance estimate) as the gate's estimate sample."""
+    if not is_cdr1_le(data):
+        from geometry_msgs.msg import TwistStamped
+        from rclpy.serialization import deserialize_message
+
+        from mwmr_control.nodes.conversions import estimate_sample
+
+        return estimate_sample(_deserialize(deserialize_message, data, TwistStamped))
+    r = _Reader(data)
+    sec, nanosec = r.unpack(r.s.time, 4)
+    frame_id = r.string()
+    fx, fy, _fz, _wx, _wy, fw = r.unpack(r.s.twist, 8)
+    return EstimateSample(sec * NS_PER_S + nanosec, frame_id, np.array([fx, fy, fw]))
