@@ -59,7 +59,10 @@ def _nodes(context, *args, **kwargs):
     share = get_package_share_directory(PACKAGE)
     value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     common = {"use_sim_time": value["use_sim_time"].lower() == "true"}
-    priority = int(value["rt_priority"])
+    try:
+        priority = int(value["rt_priority"])
+    except ValueError:
+        raise ValueError(f"rt_priority:={value['rt_priority']} is invalid: allowed 0 (off) or 1 to 98") from None
     if not 0 <= priority <= 98:
         raise ValueError(f"rt_priority:={priority} is invalid: allowed 0 (off) or 1 to 98")
 

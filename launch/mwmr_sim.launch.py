@@ -25,7 +25,8 @@ CONFIG_FILES = {name: f"{name}.yaml" for name in EXECUTABLES}
 def generate_launch_description():
     config = os.path.join(get_package_share_directory(PACKAGE), "config")
     scenario = LaunchConfiguration("scenario")
-    lockstep = {"lockstep": True, "use_sim_time": True}
+    # No use_sim_time: in lockstep these nodes act on their samples' stamps (as mwmr sim starts them).
+    lockstep = {"lockstep": True}
     overrides = {
         "plant_node": {"scenario": scenario, "lockstep": True},
         "reference_node": {**lockstep, "scenario": scenario},

@@ -198,8 +198,9 @@ def test_real_base_launch_file_starts_only_observer_and_mpc_with_the_given_topic
     assert all("prefix" not in n.kwargs for n in nodes)  # the normal scheduler unless asked
     observer, mpc = launch_actions(path, {"rt_priority": "50"})
     assert mpc.kwargs["prefix"] == "chrt -f 50" and observer.kwargs["prefix"] == "chrt -f 40"
-    with pytest.raises(ValueError, match="allowed 0"):
-        launch_actions(path, {"rt_priority": "99"})
+    for bad in ("99", "high"):
+        with pytest.raises(ValueError, match="allowed 0"):
+            launch_actions(path, {"rt_priority": bad})
 
 
 def test_package_xml_names_only_keys_that_exist():

@@ -271,3 +271,37 @@ def test_an_encoder_jump_does_not_reach_the_observer(node_processes, probe_facto
     assert probe.spin_until(lambda: len(estimates["clean"]) >= 29 and len(estimates["jump"]) >= 29, 15.0)
     assert probe.spin_until(lambda: any(int(c) >= 1 for c in counts), 10.0), counts
     np.testing.assert_allclose(estimates["jump"], estimates["clean"], atol=1e-9)
+
+
+def test_lockstep_mpc_answers_malformed_odometry_with_a_brake(node_processes, probe_factory):
+    """Bytes that do not decode as Odometry but carry a readable stamp: the lockstep MPC answers that stamp
+    (the plant waits for it) with a brake, reason odom_malformed; a clean sample after it is tracked."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.mpc_node", "-p", "lockstep:=true", "-p", "use_estimate:=false",
+                   domain_id=domain)
+    probe = probe_factory(domain)
+    qos = contract_qos(True)
+    odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
+    ref_pub = probe.node.create_publisher(MultiDOFJointTrajectory, "reference/trajectory", qos)
+    commands, reasons = {}, {}
+    probe.node.create_subscription(JointState, "wheel_commands", lambda m: commands.setdefault(
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.velocity)), qos)
+    probe.node.create_subscription(DiagnosticArray, "mpc/status", lambda m: reasons.update(
+        {int(kv.value): r for s in m.status for kv in s.values if kv.key == "stamp_ns"
+         for r in [next(v.value for v in s.values if v.key == "reason")]}), qos)
+    assert probe.spin_until(lambda: odom_pub.get_subscription_count() and ref_pub.get_subscription_count(), 30.0)
+    reference = load_scenario("rectangle").reference
+    for k, malformed in [(1, False), (2, True), (3, False)]:
+        stamp = k * 100_000_000
+        ref_pub.publish(make_reference_trajectory(stamp, reference.horizon(k * 0.1, 10, 0.1), 0.1))
+        odom = serialize_message(make_odometry(stamp, reference.horizon(k * 0.1, 0, 0.1)[0, :3], np.zeros(3)))
+        odom_pub.publish(odom[:40] if malformed else odom)  # the header and a cut-off frame name
+        assert probe.spin_until(lambda: stamp in commands and stamp in reasons, 10.0), (k, commands, reasons)
+    assert reasons[200_000_000] == "odom_malformed" and reasons[100_000_000] in ("ok", "uncompensated")
+    assert reasons[300_000_000] in ("ok", "uncompensated")

@@ -33,7 +33,7 @@ from mwmr_control.nodes.wire import (
     reference_from_cdr,
 )
 
-STRINGS = ["", "odom", "map", "a", "abc", "base_link_with_a_longer_name", "Zürich-φ", "x" * 37]
+STRINGS = ["", "odom", "map", "a", "abc", "base_link_with_a_longer_name", "Zürich-φ", "x" * 37, "od\x00om"]
 
 
 def _value(rng: random.Random) -> float:
@@ -107,7 +107,8 @@ def reference_sample_by_hand(msg: MultiDOFJointTrajectory):
 def test_reference_reader_equals_the_message_path_on_random_messages():
     rng = random.Random(12)
     for _ in range(400):
-        msg = random_trajectory(rng)
+        # What a subscriber gets (a string's inner NUL ends it on the wire): rclpy's own round trip.
+        msg = deserialize_message(serialize_message(random_trajectory(rng)), MultiDOFJointTrajectory)
         with np.errstate(invalid="ignore"):  # non-finite velocities derived from non-finite poses
             expected = reference_sample_by_hand(msg)
             assert_same_reference(reference_from_cdr(serialize_message(msg)), expected)
@@ -193,7 +194,8 @@ def test_odometry_reader_equals_the_message_path():
                             rng.choice(STRINGS))
         msg.pose.pose.position.z = _value(rng)
         msg.pose.covariance = [rng.random() for _ in range(36)]
-        a, b = odometry_from_cdr(serialize_message(msg)), odometry_sample(msg)
+        a, b = odometry_from_cdr(serialize_message(msg)), odometry_sample(deserialize_message(serialize_message(msg),
+                                                                                              Odometry))
         assert (a.stamp_ns, a.frame_id, a.child_frame_id) == (b.stamp_ns, b.frame_id, b.child_frame_id)
         np.testing.assert_array_equal([a.x, a.y, a.qx, a.qy, a.qz, a.qw], [b.x, b.y, b.qx, b.qy, b.qz, b.qw])
     data = serialize_message(Odometry())
@@ -232,11 +234,12 @@ def test_joint_state_reader_equals_the_message_path():
         msg.position = [_value(rng) for _ in range(rng.choice([0, n, n, n + 1]))]
         msg.velocity = [_value(rng) for _ in range(rng.choice([0, n, n, max(0, n - 1)]))]
         msg.effort = [_value(rng) for _ in range(rng.choice([0, n]))]
-        a, b = wheel_sample_from_cdr(serialize_message(msg)), wheel_sample(msg)
+        a, b = wheel_sample_from_cdr(serialize_message(msg)), wheel_sample(deserialize_message(serialize_message(msg),
+                                                                                               JointState))
         assert a.stamp_ns == b.stamp_ns and list(a.names) == list(b.names)
         np.testing.assert_array_equal(a.velocity, b.velocity)
         np.testing.assert_array_equal(a.position, b.position)
-    # rclpy may pad the buffer's end (here to a multiple of 8): every cut before the last field's end is refused.
+    # rclpy pads the buffer's end (seen: 4 to 12 bytes): every cut before the last field's end is refused.
     data = serialize_message(msg)
 
     def parses(cut: int) -> bool:
@@ -247,10 +250,12 @@ def test_joint_state_reader_equals_the_message_path():
         return True
 
     whole = [cut for cut in range(4, len(data) + 1) if parses(cut)]
-    assert whole == list(range(whole[0], len(data) + 1)) and len(data) - whole[0] < 8
+    assert whole == list(range(whole[0], len(data) + 1)) and len(data) - whole[0] < 16
 
 
 def test_estimate_reader_equals_the_message_path():
+    from geometry_msgs.msg import TwistStamped
+
     from mwmr_control.nodes.conversions import estimate_sample, make_twist_stamped
     from mwmr_control.nodes.wire import estimate_from_cdr
 
@@ -259,10 +264,42 @@ def test_estimate_reader_equals_the_message_path():
         msg = make_twist_stamped(rng.randint(0, (2**31 - 1) * 10**9), np.array([_value(rng) for _ in range(3)]),
                                  rng.choice(STRINGS))
         msg.twist.linear.z, msg.twist.angular.x, msg.twist.angular.y = _value(rng), _value(rng), _value(rng)
-        a, b = estimate_from_cdr(serialize_message(msg)), estimate_sample(msg)
+        a, b = estimate_from_cdr(serialize_message(msg)), estimate_sample(deserialize_message(serialize_message(msg),
+                                                                                              TwistStamped))
         assert (a.stamp_ns, a.frame_id) == (b.stamp_ns, b.frame_id)
         np.testing.assert_array_equal(a.vector, b.vector)
     data = serialize_message(msg)
     for cut in range(4, len(data)):
         with pytest.raises(MalformedMessage):
             estimate_from_cdr(data[:cut])
+
+
+def test_strings_read_as_rclpy_reads_them():
+    """Invalid UTF-8 (replaced), no terminating NUL (accepted), an inner NUL (cut there): as rclpy does."""
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from mwmr_control.nodes.conversions import estimate_sample, make_twist_stamped, wheel_sample
+    from mwmr_control.nodes.wire import estimate_from_cdr, wheel_sample_from_cdr
+
+    cases = [
+        (make_odometry(5, np.ones(3), np.ones(3), "odom", "base"), Odometry, odometry_from_cdr, odometry_sample,
+         lambda s: (s.stamp_ns, s.frame_id, s.child_frame_id)),
+        (make_twist_stamped(5, np.ones(3), "base"), TwistStamped, estimate_from_cdr, estimate_sample,
+         lambda s: (s.stamp_ns, s.frame_id)),
+        (ReferenceTrajectoryWriter(0.1, "odom", "base").fill(5, np.zeros((2, 6))), MultiDOFJointTrajectory,
+         reference_from_cdr, reference_sample, lambda s: (s.stamp_ns, s.frame_id, s.complete)),
+    ]
+    joints = JointState(name=["wheel_a", "wheel_b"], velocity=[1.0, 2.0])
+    joints.header.frame_id = "base"
+    cases.append((joints, JointState, wheel_sample_from_cdr, wheel_sample, lambda s: (s.stamp_ns, list(s.names))))
+    for msg, msg_type, ours, theirs, key in cases:
+        data = serialize_message(msg)
+        first = data.index(b"\x00", 12 + 4) if msg_type is not JointState else data.index(b"wheel_a") + 7
+        start = 16 if msg_type is not JointState else data.index(b"wheel_a")
+        for patch in ({start: 0xFF}, {first: ord("x")}, {start + 1: 0}):  # bad UTF-8, no NUL, an inner NUL
+            patched = bytearray(data)
+            for at, value in patch.items():
+                patched[at] = value
+            expected = theirs(deserialize_message(bytes(patched), msg_type))
+            assert key(ours(bytes(patched))) == key(expected), (msg_type.__name__, patch)

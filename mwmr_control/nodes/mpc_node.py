@@ -61,7 +61,13 @@ from mwmr_control.nodes.diagnostics import LEVELS, DiagnosticsReporter
 from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
-from mwmr_control.nodes.wire import MalformedMessage, estimate_from_cdr, odometry_from_cdr, reference_from_cdr
+from mwmr_control.nodes.wire import (
+    MalformedMessage,
+    estimate_from_cdr,
+    header_stamp,
+    odometry_from_cdr,
+    reference_from_cdr,
+)
 from mwmr_control.reference import resample_horizon
 from mwmr_control.stepping import ExactStampSync
 from mwmr_control.tracker import TrackerOutput, TrackingController
@@ -297,7 +303,11 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         except MalformedMessage as exc:
             self.diagnostics.count(R.ODOM_MALFORMED)
             self.diagnostics.set("inputs", R.ODOM_MALFORMED, f"odometry rejected: {exc}")
-            if self._active and not self.lockstep:  # lockstep: no stamp to answer; the plant never sends these
+            if self.lockstep:  # answered like a refused sample (a brake), when its stamp can be read at all
+                stamp = header_stamp(data)
+                if stamp is not None:
+                    self._lockstep_put("odom", stamp, _REJECTED, R.ODOM_MALFORMED)
+            elif self._active:
                 self._brake(R.ODOM_MALFORMED, self._now_ns())
             return
         verdict = self.gate.judge_odometry(sample, self._now_ns())

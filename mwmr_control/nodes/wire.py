@@ -20,8 +20,10 @@ against ``rclpy.serialization`` in ``test/test_wire.py``, byte for byte and
 on random messages.
 
 A message that does not parse raises :class:`MalformedMessage` (a
-``ValueError``); the nodes count it and brake, as for any other exception in
-a callback.
+``ValueError``); the nodes count it under the input's ``*_malformed`` reason
+and drop it, as an input the gate refuses (the MPC brakes on malformed
+odometry, as on rejected odometry). Strings are read as rclpy reads them: up
+to the first NUL, invalid UTF-8 replaced.
 """
 
 from __future__ import annotations
@@ -93,15 +95,17 @@ class _Reader:
         return n
 
     def string(self) -> str:
+        """A ``string`` as rclpy reads it: up to its first NUL (the terminator, when present), bad UTF-8
+        replaced by U+FFFD."""
         n = self.count(1)
         raw = self.data[self.pos:self.pos + n]
         self.pos += n
-        if n and raw[-1] != 0:
-            raise MalformedMessage("string without its terminating NUL")
-        try:
-            return raw[:-1].decode("utf-8") if n else ""
-        except UnicodeDecodeError as exc:
-            raise MalformedMessage(f"string is not UTF-8: {exc}") from exc
+        return raw.split(b"\0", 1)[0].decode("utf-8", "replace")
+
+    def skip_string(self) -> None:
+        """A ``string`` nobody reads (bounds checked, not decoded)."""
+        n = self.count(1)  # (not ``self.pos += self.count(1)``: count moves pos first)
+        self.pos += n
 
     def doubles(self) -> list[float]:
         """A ``float64[]`` sequence."""
@@ -121,6 +125,17 @@ class _Reader:
         self.pos += nbytes
         if self.pos > len(self.data):
             raise MalformedMessage(f"message ends early: needs {self.pos} bytes, has {len(self.data)}")
+
+
+def header_stamp(data: bytes) -> int | None:
+    """``header.stamp`` [ns] of a message that starts with a ``std_msgs/Header``, or None when unreadable.
+
+    Reads only the first 8 payload bytes: for answering a malformed sample by its stamp.
+    """
+    if not is_cdr1_le(data) or len(data) < _HEADER + 8:
+        return None
+    sec, nanosec = _LE.time.unpack_from(data, _HEADER)
+    return sec * NS_PER_S + nanosec
 
 
 def is_cdr1_le(data: bytes) -> bool:
@@ -188,7 +203,7 @@ def reference_from_cdr(data: bytes) -> ReferenceSample:
     sec, nanosec = r.unpack(s.time, 4)
     frame_id = r.string()
     for _ in range(r.count(4)):  # joint_names: not used
-        r.string()
+        r.skip_string()
     n = r.count(_MIN_POINT_BYTES)
     times: list[float] = []
     transforms: list[tuple[float, ...] | None] = []
@@ -290,8 +305,12 @@ class ReferenceTrajectoryEncoder:
             if raw[:2] != CDR_LE:
                 raise RuntimeError(f"rclpy serialised with encapsulation {raw[:4]!r}, expected XCDR1 LE")
             payload = np.frombuffer(raw[_HEADER:_HEADER + (len(raw) - _HEADER) // 8 * 8], dtype="<f8")
-            where = {value: i for i, value in enumerate(payload.tolist())}
-            index = np.array([where[v] for v in markers.ravel().tolist()], dtype=np.intp)
+            where: dict[float, list[int]] = {}
+            for i, value in enumerate(payload.tolist()):
+                where.setdefault(value, []).append(i)
+            if any(len(where.get(v, ())) != 1 for v in markers.ravel().tolist()):
+                raise RuntimeError("reference template: a marker double is missing or repeated")
+            index = np.array([where[v][0] for v in markers.ravel().tolist()], dtype=np.intp)
             template = np.frombuffer(raw, dtype=np.uint8).copy()
             self._layouts[n] = (template, index)
         return self._layouts[n]
@@ -351,7 +370,7 @@ def wheel_sample_from_cdr(data: bytes) -> WheelSample:
         return wheel_sample(_deserialize(deserialize_message, data, JointState))
     r = _Reader(data)
     sec, nanosec = r.unpack(r.s.time, 4)
-    r.string()  # frame_id
+    r.skip_string()  # frame_id: not used
     names = [r.string() for _ in range(r.count(4))]
     position = r.doubles()
     velocity = r.doubles()

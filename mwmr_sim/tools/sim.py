@@ -87,21 +87,20 @@ def node_parameters(scenario: Scenario, scenario_path: Path, controller: str, lo
     # No use_sim_time for the controller's nodes, in lockstep too: they run on the samples' stamps, and a
     # /clock subscriber each would put three more deliveries on the plant's critical path every period
     # (only the recorder needs sim time, for its log times).
-    common: dict[str, Any] = {}
     observer_block = config_parameters(scenario.observers[observer])
     return {
         "plant_node": {"scenario": str(scenario_path), "run_index": scenario.run_index, "lockstep": lockstep,
                        "duration_s": float(duration_s), "expected_odom_subscribers": 4 if recording else 3,
                        "command_input": command_interface,
                        "plant": config_parameters(scenario.plant)},
-        "reference_node": {**common, "scenario": str(scenario_path), "sample_time_s": scenario.sample_time_s,
+        "reference_node": {"scenario": str(scenario_path), "sample_time_s": scenario.sample_time_s,
                            "lockstep": lockstep, "horizon_steps": max(10, scenario.mpc.prediction_horizon),
                            "start_subscribers": 2 if recording else 1},  # real time: the MPC (+ the recorder)
-        "observer_node": {**common, "observer": observer, "lockstep": lockstep, "robot": robot,
+        "observer_node": {"observer": observer, "lockstep": lockstep, "robot": robot,
                           "wheel_input": "joint_states" if scenario.loop.observer_wheel_input == "encoders"
                           else "commands",
                           **({observer: observer_block} if observer_block else {})},
-        "mpc_node": {**common, "lockstep": lockstep, "use_estimate": controller != "mpc", "robot": robot,
+        "mpc_node": {"lockstep": lockstep, "use_estimate": controller != "mpc", "robot": robot,
                      "twist_output": "twist_stamped" if command_interface == "twist" else "none",
                      "mpc": config_parameters(scenario.mpc), "limits": config_parameters(scenario.limits)},
     }
@@ -307,8 +306,15 @@ def launch(plan: SimPlan) -> list[Child]:
     log_dir = plan.out / "logs"
     modules = {"recorder_node": RECORDER_MODULE, **NODES}
     fifo = plan.fifo_priorities or {}
-    return [start_child(node, node_command(module, plan.param_files[node]), plan.env, log_dir, fifo.get(node))
-            for node, module in modules.items()]
+    children: list[Child] = []
+    for node, module in modules.items():
+        try:
+            children.append(start_child(node, node_command(module, plan.param_files[node]), plan.env, log_dir,
+                                        fifo.get(node)))
+        except (OSError, subprocess.SubprocessError) as exc:  # e.g. SCHED_FIFO refused in the child
+            stop_children(children)
+            raise SimFailure(1, f"could not start {node}: {exc}") from exc
+    return children
 
 
 def wait_for_discovery(monitor: "_Monitor", children: list[Child], plan: SimPlan,
