@@ -171,7 +171,12 @@ def test_observer_refuses_duplicate_joints_and_restarts_once_when_the_clock_goes
         send(k * 100_000_000, duplicate=(k == 5))
     for k in range(10):  # a new simulation: the clock starts again at 0
         send(k * 100_000_000 + 1)
-    probe.spin_for(0.5)
+    # The observer goes on estimating in the new run (it once stalled there, waiting for a deleted command).
+    new_run = {k * 100_000_000 + 1 for k in range(10)}
+    assert probe.spin_until(lambda: new_run <= {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                                               for m in estimates}, 10.0), [m.header.stamp for m in estimates]
+    probe.spin_until(lambda: diagnostics and int(diagnostics[-1].get("count observer_clock_back", 0)) >= 1, 5.0)
+    probe.spin_for(0.5)  # two more diagnostics periods: a second restart would show
     counts = diagnostics[-1]
     assert int(counts.get("count wheels_joint_names", 0)) == 1
     assert int(counts.get("count observer_clock_back", 0)) == 1  # once, not at every later sample

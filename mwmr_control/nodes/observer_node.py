@@ -214,9 +214,12 @@ class ObserverNode(ExplainedParameters, Node):
             else:
                 return
             pose = self._pending.pop(stamp)
-            for old in [s for s in self._commands if self._last_stamp is not None and s < self._last_stamp]:
-                del self._commands[old]
             self._process(stamp, pose, wheels)
+            # The next sample needs the command stamped like this one: older ones can go. (Counted from this
+            # sample, not the previous one: after a clock that went back, the previous stamp is the old run's,
+            # and "older than it" would delete the new run's commands and stall the observer.)
+            for old in [s for s in self._commands if s < stamp]:
+                del self._commands[old]
 
     # --------------------------------------------------------------- estimate
     def _process(self, stamp: int, pose: np.ndarray, wheels: np.ndarray) -> None:
