@@ -167,14 +167,20 @@ def test_observer_refuses_duplicate_joints_and_restarts_once_when_the_clock_goes
         odom_pub.publish(make_odometry(stamp, np.zeros(3), np.zeros(3)))
         probe.spin_for(0.02)
 
+    def stamps() -> set[int]:
+        return {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in estimates}
+
     for k in range(10):
         send(k * 100_000_000, duplicate=(k == 5))
+    # The first run processed before the second starts: lockstep handles samples in stamp order, so two runs
+    # still queued together (odometry ahead of its commands on a loaded machine) would interleave, no reset.
+    first_run = {k * 100_000_000 for k in range(10)}
+    assert probe.spin_until(lambda: first_run <= stamps(), 10.0), sorted(stamps())
     for k in range(10):  # a new simulation: the clock starts again at 0
         send(k * 100_000_000 + 1)
     # The observer goes on estimating in the new run (it once stalled there, waiting for a deleted command).
     new_run = {k * 100_000_000 + 1 for k in range(10)}
-    assert probe.spin_until(lambda: new_run <= {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                                               for m in estimates}, 10.0), [m.header.stamp for m in estimates]
+    assert probe.spin_until(lambda: new_run <= stamps(), 10.0), sorted(stamps())
     probe.spin_until(lambda: diagnostics and int(diagnostics[-1].get("count observer_clock_back", 0)) >= 1, 5.0)
     probe.spin_for(0.5)  # two more diagnostics periods: a second restart would show
     counts = diagnostics[-1]
