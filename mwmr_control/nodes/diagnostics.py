@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -21,11 +21,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from mwmr_control.frames import NS_PER_S
 from mwmr_control.nodes.runtime import steady_timer
+from mwmr_control.nodes.wire import MalformedMessage
 from mwmr_control.reasons import level_of
 
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 _ORDER = {"ok": 0, "warn": 1, "error": 2}
 DIAGNOSTICS_TOPIC = "/diagnostics"
+T = TypeVar("T")
 
 
 @dataclass
@@ -72,6 +74,19 @@ class DiagnosticsReporter:
     def arrived(self, topic: str) -> None:
         """One more message on an input topic (for the measured rates)."""
         self._arrivals[topic] += 1
+
+    def decode(self, decoder: Callable[[bytes], T], data: bytes, reason: str, what: str) -> T | None:
+        """``decoder(data)``, or None after counting ``reason`` and reporting why (bytes that do not decode).
+
+        For the raw subscriptions (:mod:`mwmr_control.nodes.wire`): a malformed message is an input refused,
+        like one the gate refuses.
+        """
+        try:
+            return decoder(data)
+        except MalformedMessage as exc:
+            self.count(reason)
+            self.set("inputs", reason, f"{what} rejected: {exc}")
+            return None
 
     def set(self, task: str, reason: str, message: str, **values: Any) -> None:
         """The latest state of one task; its level follows the reason code. Worse news is published at once."""

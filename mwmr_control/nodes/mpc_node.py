@@ -62,7 +62,6 @@ from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
 from mwmr_control.nodes.wire import (
-    MalformedMessage,
     estimate_from_cdr,
     header_stamp,
     odometry_from_cdr,
@@ -260,11 +259,8 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self.diagnostics.arrived("reference/trajectory")
         if self.gate is None:
             return
-        try:
-            sample = reference_from_cdr(data)
-        except MalformedMessage as exc:
-            self.diagnostics.count(R.REFERENCE_MALFORMED)
-            self.diagnostics.set("inputs", R.REFERENCE_MALFORMED, f"reference rejected: {exc}")
+        sample = self.diagnostics.decode(reference_from_cdr, data, R.REFERENCE_MALFORMED, "reference")
+        if sample is None:
             return
         verdict = self.gate.judge_reference(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
@@ -279,11 +275,8 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self.diagnostics.arrived("disturbance_estimate")
         if self.gate is None:
             return
-        try:
-            sample = estimate_from_cdr(data)
-        except MalformedMessage as exc:
-            self.diagnostics.count(R.ESTIMATE_MALFORMED)
-            self.diagnostics.set("inputs", R.ESTIMATE_MALFORMED, f"estimate rejected: {exc}")
+        sample = self.diagnostics.decode(estimate_from_cdr, data, R.ESTIMATE_MALFORMED, "estimate")
+        if sample is None:
             return
         verdict = self.gate.judge_estimate(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
@@ -298,11 +291,8 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self.diagnostics.arrived("odom")
         if self.gate is None:
             return
-        try:
-            sample = odometry_from_cdr(data)
-        except MalformedMessage as exc:
-            self.diagnostics.count(R.ODOM_MALFORMED)
-            self.diagnostics.set("inputs", R.ODOM_MALFORMED, f"odometry rejected: {exc}")
+        sample = self.diagnostics.decode(odometry_from_cdr, data, R.ODOM_MALFORMED, "odometry")
+        if sample is None:
             if self.lockstep:  # answered like a refused sample (a brake), when its stamp can be read at all
                 stamp = header_stamp(data)
                 if stamp is not None:

@@ -43,7 +43,7 @@ from mwmr_control.nodes.diagnostics import DiagnosticsReporter
 from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
-from mwmr_control.nodes.wire import MalformedMessage, odometry_from_cdr, wheel_sample_from_cdr
+from mwmr_control.nodes.wire import odometry_from_cdr, wheel_sample_from_cdr
 from mwmr_control.observers import OBSERVERS, make_observer
 from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
 
@@ -119,11 +119,8 @@ class ObserverNode(ExplainedParameters, Node):
 
     def _on_wheels(self, data: bytes) -> None:
         self.diagnostics.arrived("wheels")
-        try:
-            sample = wheel_sample_from_cdr(data)
-        except MalformedMessage as exc:
-            self.diagnostics.count(R.WHEELS_MALFORMED)
-            self.diagnostics.set("inputs", R.WHEELS_MALFORMED, f"wheel speeds rejected: {exc}")
+        sample = self.diagnostics.decode(wheel_sample_from_cdr, data, R.WHEELS_MALFORMED, "wheel speeds")
+        if sample is None:
             return
         # Commands are not sensor samples: the newest one is what is applied, whatever its stamp source
         # (the MPC stamps brakes with its clock and steps with odometry stamps).
@@ -149,11 +146,8 @@ class ObserverNode(ExplainedParameters, Node):
 
     def _on_odom(self, data: bytes) -> None:
         self.diagnostics.arrived("odom")
-        try:
-            sample = odometry_from_cdr(data)
-        except MalformedMessage as exc:
-            self.diagnostics.count(R.ODOM_MALFORMED)
-            self.diagnostics.set("inputs", R.ODOM_MALFORMED, f"odometry rejected: {exc}")
+        sample = self.diagnostics.decode(odometry_from_cdr, data, R.ODOM_MALFORMED, "odometry")
+        if sample is None:
             return
         verdict = self.gate.judge_odometry(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)

@@ -30,9 +30,14 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, unwrap
 from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
@@ -197,7 +202,7 @@ def reference_from_cdr(data: bytes) -> ReferenceSample:
     :func:`mwmr_control.nodes.conversions.reference_sample` does from the message.
     """
     if not is_cdr1_le(data):
-        return _fallback_reference(data)
+        return _via_rclpy(data, MultiDOFJointTrajectory, "reference_sample")
     r = _Reader(data)
     s = r.s
     sec, nanosec = r.unpack(s.time, 4)
@@ -242,20 +247,19 @@ def reference_from_cdr(data: bytes) -> ReferenceSample:
     return build_reference_sample(sec * NS_PER_S + nanosec, frame_id, times, transforms, velocities)
 
 
-def _fallback_reference(data: bytes) -> ReferenceSample:
-    from rclpy.serialization import deserialize_message
-    from trajectory_msgs.msg import MultiDOFJointTrajectory
+def _via_rclpy(data: bytes, msg_type: Any, converter: str) -> Any:
+    """An encoding this module does not read: rclpy's deserialiser, then the message path's converter.
 
-    from mwmr_control.nodes.conversions import reference_sample
+    ``converter`` names the function of :mod:`mwmr_control.nodes.conversions` (imported here:
+    conversions imports this module).
+    """
+    from mwmr_control.nodes import conversions
 
-    return reference_sample(_deserialize(deserialize_message, data, MultiDOFJointTrajectory))
-
-
-def _deserialize(deserialize: Callable[[bytes, Any], Any], data: bytes, msg_type: Any) -> Any:
     try:
-        return deserialize(data, msg_type)
+        msg = deserialize_message(data, msg_type)
     except Exception as exc:  # noqa: BLE001 - rclpy raises plain RuntimeErrors here
         raise MalformedMessage(f"cannot deserialize a {msg_type.__name__}: {exc}") from exc
+    return getattr(conversions, converter)(msg)
 
 
 class ReferenceTrajectoryEncoder:
@@ -287,9 +291,7 @@ class ReferenceTrajectoryEncoder:
     def _layout(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The template (uint8) for ``n`` points and the float64 index of each point's 13 doubles."""
         if n not in self._layouts:
-            from rclpy.serialization import serialize_message
-
-            from mwmr_control.nodes.conversions import ReferenceTrajectoryWriter
+            from mwmr_control.nodes.conversions import ReferenceTrajectoryWriter  # (it imports this module)
 
             # Distinct markers find every double's offset; a double is 8-aligned after the header.
             markers = np.arange(1, 13 * n + 1, dtype=float).reshape(n, 13) * math.pi * 1e-300
@@ -340,12 +342,7 @@ class ReferenceTrajectoryEncoder:
 def odometry_from_cdr(data: bytes) -> OdometrySample:
     """A serialized ``nav_msgs/Odometry`` as the gate's odometry sample (pose only; length checked)."""
     if not is_cdr1_le(data):
-        from nav_msgs.msg import Odometry
-        from rclpy.serialization import deserialize_message
-
-        from mwmr_control.nodes.conversions import odometry_sample
-
-        return odometry_sample(_deserialize(deserialize_message, data, Odometry))
+        return _via_rclpy(data, Odometry, "odometry_sample")
     r = _Reader(data)
     sec, nanosec = r.unpack(r.s.time, 4)
     frame_id = r.string()
@@ -362,12 +359,7 @@ def wheel_sample_from_cdr(data: bytes) -> WheelSample:
     Efforts are skipped (their length is checked); ``header.frame_id`` is not used.
     """
     if not is_cdr1_le(data):
-        from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import JointState
-
-        from mwmr_control.nodes.conversions import wheel_sample
-
-        return wheel_sample(_deserialize(deserialize_message, data, JointState))
+        return _via_rclpy(data, JointState, "wheel_sample")
     r = _Reader(data)
     sec, nanosec = r.unpack(r.s.time, 4)
     r.skip_string()  # frame_id: not used
@@ -382,12 +374,7 @@ def wheel_sample_from_cdr(data: bytes) -> WheelSample:
 def estimate_from_cdr(data: bytes) -> EstimateSample:
     """A serialized ``geometry_msgs/TwistStamped`` (the disturbance estimate) as the gate's estimate sample."""
     if not is_cdr1_le(data):
-        from geometry_msgs.msg import TwistStamped
-        from rclpy.serialization import deserialize_message
-
-        from mwmr_control.nodes.conversions import estimate_sample
-
-        return estimate_sample(_deserialize(deserialize_message, data, TwistStamped))
+        return _via_rclpy(data, TwistStamped, "estimate_sample")
     r = _Reader(data)
     sec, nanosec = r.unpack(r.s.time, 4)
     frame_id = r.string()
