@@ -113,20 +113,8 @@ def wheel_sample(msg: JointState) -> WheelSample:
 def make_odometry(
     stamp_ns: int, pose: np.ndarray, twist_body: np.ndarray, frame_id: str = "odom", child_frame_id: str = "base_link"
 ) -> Odometry:
-    """Odometry of ``child_frame_id`` in ``frame_id``; twist in ``child_frame_id``."""
-    msg = Odometry()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.child_frame_id = child_frame_id
-    msg.pose.pose.position.x = float(pose[0])
-    msg.pose.pose.position.y = float(pose[1])
-    q = yaw_to_quaternion(float(pose[2]))
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = q
-    msg.twist.twist.linear.x = float(twist_body[0])
-    msg.twist.twist.linear.y = float(twist_body[1])
-    msg.twist.twist.angular.z = float(twist_body[2])
-    return msg
+    """Odometry of ``child_frame_id`` in ``frame_id``; twist in ``child_frame_id`` (a fresh message)."""
+    return OdometryWriter(frame_id, child_frame_id).fill(stamp_ns, pose, twist_body)
 
 
 class OdometryWriter:
@@ -143,7 +131,7 @@ class OdometryWriter:
     def fill(self, stamp_ns: int, pose: np.ndarray, twist_body: np.ndarray) -> Odometry:
         """Pose ``(x, y, phi)`` in ``frame_id`` and twist ``(vx, vy, wz)`` in ``child_frame_id``, stamped ``stamp_ns``."""
         msg = self._msg
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = split_stamp(stamp_ns)
         p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
         p.x, p.y = float(pose[0]), float(pose[1])
         o.x, o.y, o.z, o.w = yaw_to_quaternion(float(pose[2]))
@@ -213,7 +201,7 @@ class ReferenceTrajectoryWriter:
         """
         states = np.asarray(horizon, dtype=float)
         self._resize(len(states))
-        sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+        sec, nanosec = split_stamp(stamp_ns)
         self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = sec, nanosec
         for (_, tf, vel), row in zip(self._points, states.tolist()):
             tf.translation.x, tf.translation.y = row[0], row[1]
@@ -224,12 +212,8 @@ class ReferenceTrajectoryWriter:
 
 # ------------------------------------------------------------- disturbance
 def make_twist_stamped(stamp_ns: int, vector: np.ndarray, frame_id: str = "base_link") -> TwistStamped:
-    """``(f_x, f_y, f_w)`` as TwistStamped ``linear.x, linear.y, angular.z``."""
-    msg = TwistStamped()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z = (float(v) for v in vector)
-    return msg
+    """``(f_x, f_y, f_w)`` as TwistStamped ``linear.x, linear.y, angular.z`` (a fresh message)."""
+    return TwistStampedWriter(frame_id).fill(stamp_ns, vector)
 
 
 class TwistStampedWriter:
@@ -245,7 +229,7 @@ class TwistStampedWriter:
     def fill(self, stamp_ns: int, vector: np.ndarray) -> TwistStamped:
         """The message for ``vector`` (3,), stamped ``stamp_ns``; overwritten by the next call."""
         msg = self._msg
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = split_stamp(stamp_ns)
         msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z = (float(v) for v in vector)
         return msg
 
@@ -287,7 +271,7 @@ class JointStateWriter:
 
     def fill(self, stamp_ns: int, values: np.ndarray) -> JointState:
         """The message with ``values`` (len(names),), stamped ``stamp_ns``; overwritten by the next call."""
-        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = split_stamp(stamp_ns)
         setattr(self._msg, self._field, [float(v) for v in values])
         return self._msg
 
@@ -353,7 +337,7 @@ class DiagnosticsWriter:
 
     def fill(self, stamp_ns: int, level: bytes, message: str, values: Sequence[Any]) -> DiagnosticArray:
         """The message with ``values`` (one per key, made strings), stamped ``stamp_ns``; reused by the next call."""
-        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
+        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = split_stamp(stamp_ns)
         self._status.level, self._status.message = level, message
         for kv, value in zip(self._values, values, strict=True):
             kv.value = str(value)

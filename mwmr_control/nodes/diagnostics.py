@@ -19,7 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from mwmr_control.frames import NS_PER_S
+from mwmr_control.frames import split_stamp
 from mwmr_control.nodes.runtime import steady_timer
 from mwmr_control.nodes.wire import MalformedMessage
 from mwmr_control.reasons import level_of
@@ -110,7 +110,7 @@ class DiagnosticsReporter:
         if self._stamp_source is None:
             array.header.stamp = self.node.get_clock().now().to_msg()
         else:
-            array.header.stamp.sec, array.header.stamp.nanosec = divmod(self._stamp_source(), NS_PER_S)
+            array.header.stamp.sec, array.header.stamp.nanosec = split_stamp(self._stamp_source())
         for task, state in self._tasks.items():
             status = DiagnosticStatus(level=LEVELS[state.level], name=f"{self.prefix}: {task}",
                                       message=state.message, hardware_id=self.hardware_id)

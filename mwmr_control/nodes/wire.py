@@ -39,7 +39,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, unwrap
+from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, split_stamp, unwrap
 from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
 
 #: Encapsulation header bytes: CDR version 1, little endian.
@@ -323,7 +323,7 @@ class ReferenceTrajectoryEncoder:
         n = len(states)
         template, index = self._layout(n)
         buf = template.copy()
-        sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+        sec, nanosec = split_stamp(stamp_ns)
         _LE.time.pack_into(buf, _HEADER, sec, nanosec)
         values = np.zeros((n, 13))
         values[:, 0:2] = states[:, 0:2]
