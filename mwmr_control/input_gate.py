@@ -27,7 +27,7 @@ import numpy as np
 
 from mwmr_control import reasons as R
 from mwmr_control.compensation import WheelLimits
-from mwmr_control.frames import NS_PER_S, quaternion_to_yaw, wrap_angle
+from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, unwrap, wrap_angle
 from mwmr_control.model import MecanumParams, body_to_wheel_jacobian
 from mwmr_control.schema import param, validate_fields
 
@@ -120,6 +120,53 @@ class WheelSample:
     names: Sequence[str]
     velocity: Sequence[float]
     position: Sequence[float] = ()
+
+
+def build_reference_sample(stamp_ns: int, frame_id: str, times_s: list[float],
+                           transforms: list[tuple[float, ...] | None],
+                           velocities: list[tuple[float, float, float] | None]) -> ReferenceSample:
+    """The gate's reference sample from per-point values (one rule for message objects and raw CDR bytes,
+    :mod:`mwmr_control.nodes.conversions` and :mod:`mwmr_control.nodes.wire`).
+
+    Parameters
+    ----------
+    stamp_ns : int
+        The trajectory's header stamp [ns].
+    frame_id : str
+    times_s : list of float, length N
+        ``time_from_start`` of each point [s].
+    transforms : list, length N
+        The first transform of each point, ``(tx, ty, qx, qy, qz, qw)``, or None when it has none
+        (the sample is then incomplete and the gate refuses it).
+    velocities : list, length N
+        The first velocity of each point, ``(vx, vy, wz)`` in odom axes, or None; velocities missing on
+        every point are derived from the poses.
+    """
+    n = len(times_s)
+    times = np.array(times_s, dtype=float) if n else np.empty(0)
+    rows: list[list[float]] = []
+    norms = []
+    complete = n > 0
+    have_velocity = True
+    for tf, v in zip(transforms, velocities):
+        if tf is None:
+            complete = False
+            rows.append([0.0] * 6)
+            norms.append(1.0)
+            continue
+        tx, ty, qx, qy, qz, qw = tf
+        norms.append(quaternion_norm(qx, qy, qz, qw))
+        if v is None:
+            have_velocity = False
+            v = (0.0, 0.0, 0.0)
+        rows.append([tx, ty, quaternion_to_yaw(qx, qy, qz, qw), v[0], v[1], v[2]])
+    states = np.array(rows, dtype=float).reshape(n, 6)
+    if complete:
+        states[:, 2] = unwrap(states[:, 2])
+        if not have_velocity and n >= 2 and np.all(np.diff(times) > 0):
+            states[:, 3:] = np.gradient(states[:, :3], times, axis=0)
+    norms = np.array(norms, dtype=float)
+    return ReferenceSample(stamp_ns, frame_id, times, states, norms, complete)
 
 
 @dataclass(slots=True)

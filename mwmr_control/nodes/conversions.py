@@ -21,9 +21,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from mwmr_control.frames import NS_PER_S  # noqa: F401 - re-exported for the nodes
 from mwmr_control.frames import quaternion_to_yaw, split_stamp, stamp_ns, yaw_to_quaternion
-from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
+from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample, build_reference_sample
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS  # noqa: F401 - re-exported for the nodes
-from mwmr_control.nodes.wire import build_reference_sample
 
 
 

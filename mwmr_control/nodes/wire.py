@@ -39,8 +39,14 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from mwmr_control.frames import NS_PER_S, quaternion_norm, quaternion_to_yaw, split_stamp, unwrap
-from mwmr_control.input_gate import EstimateSample, OdometrySample, ReferenceSample, WheelSample
+from mwmr_control.frames import NS_PER_S, split_stamp
+from mwmr_control.input_gate import (
+    EstimateSample,
+    OdometrySample,
+    ReferenceSample,
+    WheelSample,
+    build_reference_sample,
+)
 
 #: Encapsulation header bytes: CDR version 1, little endian.
 CDR_LE = b"\x00\x01"
@@ -149,52 +155,6 @@ def is_cdr1_le(data: bytes) -> bool:
 
 
 # ------------------------------------------------------------------ reference
-def build_reference_sample(stamp_ns: int, frame_id: str, times_s: list[float],
-                           transforms: list[tuple[float, ...] | None],
-                           velocities: list[tuple[float, float, float] | None]) -> ReferenceSample:
-    """The gate's reference sample from per-point values (one rule for objects and raw bytes).
-
-    Parameters
-    ----------
-    stamp_ns : int
-        The trajectory's header stamp [ns].
-    frame_id : str
-    times_s : list of float, length N
-        ``time_from_start`` of each point [s].
-    transforms : list, length N
-        The first transform of each point, ``(tx, ty, qx, qy, qz, qw)``, or None when it has none
-        (the sample is then incomplete and the gate refuses it).
-    velocities : list, length N
-        The first velocity of each point, ``(vx, vy, wz)`` in odom axes, or None; velocities missing on
-        every point are derived from the poses.
-    """
-    n = len(times_s)
-    times = np.array(times_s, dtype=float) if n else np.empty(0)
-    rows: list[list[float]] = []
-    norms = []
-    complete = n > 0
-    have_velocity = True
-    for tf, v in zip(transforms, velocities):
-        if tf is None:
-            complete = False
-            rows.append([0.0] * 6)
-            norms.append(1.0)
-            continue
-        tx, ty, qx, qy, qz, qw = tf
-        norms.append(quaternion_norm(qx, qy, qz, qw))
-        if v is None:
-            have_velocity = False
-            v = (0.0, 0.0, 0.0)
-        rows.append([tx, ty, quaternion_to_yaw(qx, qy, qz, qw), v[0], v[1], v[2]])
-    states = np.array(rows, dtype=float).reshape(n, 6)
-    if complete:
-        states[:, 2] = unwrap(states[:, 2])
-        if not have_velocity and n >= 2 and np.all(np.diff(times) > 0):
-            states[:, 3:] = np.gradient(states[:, :3], times, axis=0)
-    norms = np.array(norms, dtype=float)
-    return ReferenceSample(stamp_ns, frame_id, times, states, norms, complete)
-
-
 def reference_from_cdr(data: bytes) -> ReferenceSample:
     """A serialized ``trajectory_msgs/MultiDOFJointTrajectory`` as the gate's reference sample.
 
