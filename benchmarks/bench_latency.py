@@ -418,7 +418,7 @@ def main() -> int:
     if args.echo:
         return echo_main()
     if args.rt_priority:
-        from mwmr_sim.tools.sim import OFF_PATH_PRIORITY_STEP
+        from mwmr_control.scheduling import OFF_PATH_PRIORITY_STEP
 
         args.fifo = args.rt_priority
         args.nice += [f"{node}={step}" for node, step in OFF_PATH_PRIORITY_STEP.items()]

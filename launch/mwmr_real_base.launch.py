@@ -26,6 +26,8 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from mwmr_control.scheduling import MAX_FIFO_PRIORITY, fifo_priority
+
 PACKAGE = "mwmr_control"
 EXECUTABLES = ("observer_node", "mpc_node")
 
@@ -45,8 +47,6 @@ ARGUMENTS = (
     ("rt_priority", "0", "SCHED_FIFO priority of mpc_node (1-98; the observer 10 lower, as mwmr sim --rt-priority); "
                          "0: the normal scheduler. Needs root, CAP_SYS_NICE or an rtprio limit"),
 )
-#: The observer runs this many SCHED_FIFO steps below the MPC (it is off the odometry -> command path).
-OBSERVER_PRIORITY_STEP = 10
 
 
 def _prefix(priority: int) -> dict:
@@ -59,12 +59,13 @@ def _nodes(context, *args, **kwargs):
     share = get_package_share_directory(PACKAGE)
     value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     common = {"use_sim_time": value["use_sim_time"].lower() == "true"}
+    refused = f"rt_priority:={value['rt_priority']} is invalid: allowed 0 (off) or 1 to {MAX_FIFO_PRIORITY}"
     try:
         priority = int(value["rt_priority"])
     except ValueError:
-        raise ValueError(f"rt_priority:={value['rt_priority']} is invalid: allowed 0 (off) or 1 to 98") from None
-    if not 0 <= priority <= 98:
-        raise ValueError(f"rt_priority:={priority} is invalid: allowed 0 (off) or 1 to 98")
+        raise ValueError(refused) from None
+    if not 0 <= priority <= MAX_FIFO_PRIORITY:
+        raise ValueError(refused)
 
     def params(node: str, given: str, extra: dict) -> list:
         return [given or os.path.join(share, "config", f"{node}.yaml"), {**common, **extra}]
@@ -75,14 +76,14 @@ def _nodes(context, *args, **kwargs):
                                            {"wheel_input": value["wheel_input"]}),
         remappings=[("odom", value["odom"]), ("joint_states", value["joint_states"]),
                     ("wheel_commands", value["wheel_commands"])],
-        **_prefix(max(1, priority - OBSERVER_PRIORITY_STEP) if priority else 0),
+        **_prefix(fifo_priority("observer_node", priority, "rt_priority:=") if priority else 0),
     )
     mpc = Node(
         package=PACKAGE, executable="mpc_node", name="mpc_node", namespace=value["namespace"], output="screen",
         parameters=params("mpc_node", value["mpc_params"], {"twist_output": value["twist_output"]}),
         remappings=[("odom", value["odom"]), ("wheel_commands", value["wheel_commands"]),
                     ("controller_commands", value["controller_commands"]), ("cmd_vel", value["cmd_vel"])],
-        **_prefix(priority),
+        **_prefix(fifo_priority("mpc_node", priority, "rt_priority:=") if priority else 0),
     )
     return [observer, mpc]
 

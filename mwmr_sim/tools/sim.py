@@ -28,6 +28,7 @@ from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import CONTROLLER_TO_OBSERVER
 from mwmr_sim.ros_yaml import config_parameters, dump_parameters
 from mwmr_sim.scenario import Scenario, load_scenario
+from mwmr_control.scheduling import fifo_priority
 from mwmr_sim.tools.processes import (
     Child,
     fifo_permitted,
@@ -68,11 +69,6 @@ def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels",
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
 #: nice increment of the recorder in real-time mode (benchmarks/bench_latency.py measures with it).
 REALTIME_RECORDER_NICENESS = 10
-#: ``--rt-priority P``: these nodes run at P - this under SCHED_FIFO; they are not on the real-time odometry ->
-#: command path (the MPC uses the newest estimate; the recorder only records). Measured by
-#: benchmarks/bench_latency.py --rt-priority: median 0.77-0.85 ms above the floor, against 1.14-1.15 ms with all
-#: five nodes at P and 1.3-1.95 ms under the normal scheduler.
-OFF_PATH_PRIORITY_STEP = {"observer_node": 10, "recorder_node": 10}
 DISCOVERY_TIMEOUT_S = 60.0
 RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/cmd_vel", "/reference/trajectory", "/reference/odom",
             "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth", "/mpc/torque", "/mpc/status",
@@ -294,11 +290,8 @@ def prepare(args: argparse.Namespace) -> SimPlan:
 
 
 def fifo_priorities(priority: int) -> dict[str, int]:
-    """SCHED_FIFO priority of each node under ``--rt-priority priority``; refuses a priority outside 1..98."""
-    if not 1 <= priority <= 98:
-        raise ConfigError(f"--rt-priority {priority} is invalid: allowed 1 to 98 (SCHED_FIFO priorities; 99 is "
-                          "the kernel's own)")
-    return {node: max(1, priority - OFF_PATH_PRIORITY_STEP.get(node, 0)) for node in ("recorder_node", *NODES)}
+    """SCHED_FIFO priority of each node under ``--rt-priority priority`` (:mod:`mwmr_control.scheduling`)."""
+    return {node: fifo_priority(node, priority) for node in ("recorder_node", *NODES)}
 
 
 def launch(plan: SimPlan) -> list[Child]:
