@@ -60,10 +60,10 @@ MODULES = {
 
 
 def qos():
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    """The project's real-time QoS (the floor uses the same)."""
+    from mwmr_control.nodes.conversions import contract_qos
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return contract_qos(False)
 
 
 def echo_main() -> int:
