@@ -303,3 +303,60 @@ def test_strings_read_as_rclpy_reads_them():
                 patched[at] = value
             expected = theirs(deserialize_message(bytes(patched), msg_type))
             assert key(ours(bytes(patched))) == key(expected), (msg_type.__name__, patch)
+
+
+def same_fields(encoder, ours: bytes, theirs: bytes, msg_type) -> None:
+    """Every field equal (compared as text, so NaN equals NaN), and every double the encoder writes bit for bit.
+
+    (Alignment padding is not compared: rclpy leaves it unset.)
+    """
+    assert len(ours) == len(theirs) and ours[:4] == theirs[:4]
+    assert repr(deserialize_message(ours, msg_type)) == repr(deserialize_message(theirs, msg_type))
+    assert ours[4:12] == theirs[4:12]  # the stamp
+    for fmt, offset, _first, _last in encoder._runs:
+        assert ours[offset:offset + fmt.size] == theirs[offset:offset + fmt.size]
+
+
+def test_odometry_encoder_writes_what_rclpy_writes():
+    from mwmr_control.nodes.conversions import OdometryWriter
+    from mwmr_control.nodes.wire import OdometryEncoder
+
+    rng = random.Random(11)
+    for frame, child in [("odom", "base_link"), ("map", "robot_base"), ("", "x" * 37), ("Zürich-φ", "")]:
+        encoder, writer = OdometryEncoder(frame, child), OdometryWriter(frame, child)
+        for stamp_ns in [0, 1, 123_456_789_012, 2**31 * 10**9 - 1, *(rng.randint(0, 2**31 * 10**9 - 1)
+                                                                    for _ in range(50))]:
+            pose = np.array([_value(rng), _value(rng), rng.choice([rng.uniform(-10, 10), math.nan])])
+            twist = np.array([_value(rng), _value(rng), _value(rng)])
+            ours, theirs = encoder.encode(stamp_ns, pose, twist), serialize_message(writer.fill(stamp_ns, pose, twist))
+            same_fields(encoder, ours, theirs, Odometry)
+            sample = odometry_from_cdr(ours)
+            assert (sample.stamp_ns, sample.frame_id, sample.child_frame_id) == (stamp_ns, frame, child)
+
+
+def test_joint_state_encoder_writes_what_rclpy_writes():
+    from sensor_msgs.msg import JointState
+
+    from mwmr_control.nodes.conversions import JointStateWriter
+    from mwmr_control.nodes.wire import JointStateEncoder, wheel_sample_from_cdr
+
+    rng = random.Random(13)
+    names = ["front_left_wheel_joint", "front_right_wheel_joint", "rear_left_wheel_joint", "rl"]
+    for fields in [("velocity",), ("effort",), ("position", "velocity"), ("position", "velocity", "effort")]:
+        encoder = JointStateEncoder(names, fields)
+        for _ in range(50):
+            stamp_ns = rng.randint(0, 2**31 * 10**9 - 1)
+            arrays = [np.array([_value(rng) for _ in names]) for _ in fields]
+            msg = JointState(name=names, **{f: a.tolist() for f, a in zip(fields, arrays)})
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+            ours, theirs = encoder.encode(stamp_ns, *arrays), serialize_message(msg)
+            same_fields(encoder, ours, theirs, JointState)
+            if len(fields) == 1:  # the MPC's command and torque: the writer's message
+                same_fields(encoder, ours, serialize_message(JointStateWriter(names, fields[0]).fill(stamp_ns, arrays[0])),
+                            JointState)
+            sample = wheel_sample_from_cdr(ours)
+            assert sample.stamp_ns == stamp_ns and list(sample.names) == names
+    with pytest.raises(ValueError, match="expected 2 arrays of 4 values"):
+        JointStateEncoder(names, ("position", "velocity")).encode(0, np.zeros(4))
+    with pytest.raises(ValueError, match="expected 1 arrays of 4 values"):
+        JointStateEncoder(names, ("velocity",)).encode(0, np.zeros(3))

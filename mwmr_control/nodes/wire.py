@@ -6,8 +6,11 @@ that costs ~0.2 ms in the MPC and ~0.1 ms to build and serialise in the
 reference node, every control period and on the lockstep loop's critical
 path (benchmarks/bench_latency.py --lockstep, README "Speed"). Here the MPC
 subscribes raw (``raw=True``) and reads the numbers it needs with
-:mod:`struct`, and the reference node writes its fixed-layout message into a
-template.
+:mod:`struct`, and the messages of fixed layout on the loop's path (the
+reference horizon, the plant's odometry and joint states, the MPC's wheel
+command) are written into a template and published as bytes: in real time,
+right after a 100 ms sleep, building and converting an rclpy message costs
+0.2-0.5 ms of cold CPU per publish (benchmarks/bench_latency.py).
 
 The format is OMG CDR version 1 ("XCDR1", plain types), what rmw_fastrtps and
 rmw_cyclonedds put on the wire: a 4-byte encapsulation header (``00 01`` =
@@ -253,28 +256,19 @@ class ReferenceTrajectoryEncoder:
         if n not in self._layouts:
             from mwmr_control.nodes.conversions import ReferenceTrajectoryWriter  # (it imports this module)
 
-            # Distinct markers find every double's offset; a double is 8-aligned after the header.
-            markers = np.arange(1, 13 * n + 1, dtype=float).reshape(n, 13) * math.pi * 1e-300
+            def set_markers(msg: MultiDOFJointTrajectory, markers: list[float]) -> None:
+                for j, point in enumerate(msg.points):
+                    row = markers[13 * j:13 * (j + 1)]
+                    tf, vel = point.transforms[0], point.velocities[0]
+                    (tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x, tf.rotation.y,
+                     tf.rotation.z, tf.rotation.w) = row[:7]
+                    (vel.linear.x, vel.linear.y, vel.linear.z, vel.angular.x, vel.angular.y,
+                     vel.angular.z) = row[7:]
+
             writer = ReferenceTrajectoryWriter(self.sample_time_s, self.frame_id, self.joint)
-            msg = writer.fill(0, np.zeros((n, 6)))
-            for point, row in zip(msg.points, markers.tolist()):
-                tf, vel = point.transforms[0], point.velocities[0]
-                (tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x, tf.rotation.y,
-                 tf.rotation.z, tf.rotation.w) = row[:7]
-                (vel.linear.x, vel.linear.y, vel.linear.z, vel.angular.x, vel.angular.y,
-                 vel.angular.z) = row[7:]
-            raw = serialize_message(msg)
-            if raw[:2] != CDR_LE:
-                raise RuntimeError(f"rclpy serialised with encapsulation {raw[:4]!r}, expected XCDR1 LE")
-            payload = np.frombuffer(raw[_HEADER:_HEADER + (len(raw) - _HEADER) // 8 * 8], dtype="<f8")
-            where: dict[float, list[int]] = {}
-            for i, value in enumerate(payload.tolist()):
-                where.setdefault(value, []).append(i)
-            if any(len(where.get(v, ())) != 1 for v in markers.ravel().tolist()):
-                raise RuntimeError("reference template: a marker double is missing or repeated")
-            index = np.array([where[v][0] for v in markers.ravel().tolist()], dtype=np.intp)
-            template = np.frombuffer(raw, dtype=np.uint8).copy()
-            self._layouts[n] = (template, index)
+            raw, offsets = _marker_template(writer.fill(0, np.zeros((n, 6))), set_markers, 13 * n)
+            index = (np.array(offsets, dtype=np.intp) - _HEADER) // 8
+            self._layouts[n] = (np.frombuffer(raw, dtype=np.uint8).copy(), index)
         return self._layouts[n]
 
     def encode(self, stamp_ns: int, horizon: np.ndarray) -> bytes:
@@ -297,6 +291,124 @@ class ReferenceTrajectoryEncoder:
         doubles[index] = values.ravel()
         return buf.tobytes()
 
+
+
+# --------------------------------------------------------------- templates
+def _marker_template(msg: Any, set_markers: Any, count: int) -> tuple[bytes, list[int]]:
+    """rclpy's serialisation of ``msg`` and the byte offset of each of ``count`` doubles in it.
+
+    ``set_markers(msg, markers)`` writes ``count`` distinct marker values
+    into the fields an encoder fills later; their positions in the bytes are
+    those fields' offsets (every double is 8-aligned after the 4-byte
+    encapsulation header). The returned bytes are the template with zeros in
+    those fields' place.
+    """
+    zero = serialize_message(msg)
+    markers = (np.arange(1, count + 1, dtype=float) * math.pi * 1e-300).tolist()
+    set_markers(msg, markers)
+    raw = serialize_message(msg)
+    if raw[:2] != CDR_LE or len(raw) != len(zero):
+        raise RuntimeError(f"rclpy serialised with encapsulation {raw[:4]!r} (expected XCDR1 LE) or the markers "
+                           "changed the layout")
+    payload = np.frombuffer(raw[_HEADER:_HEADER + (len(raw) - _HEADER) // 8 * 8], dtype="<f8").tolist()
+    where: dict[float, list[int]] = {}
+    for i, value in enumerate(payload):
+        where.setdefault(value, []).append(_HEADER + 8 * i)
+    if any(len(where.get(v, ())) != 1 for v in markers):
+        raise RuntimeError(f"{type(msg).__name__} template: a marker double is missing or repeated")
+    return zero, [where[v][0] for v in markers]
+
+
+class _FixedLayoutEncoder:
+    """CDR bytes of one message type whose strings never change: a template, the stamp, some doubles.
+
+    The template is rclpy's own serialisation; :meth:`_encode` copies it and
+    writes the stamp (the first 8 payload bytes: every message here starts
+    with a ``std_msgs/Header``) and the doubles, one ``struct`` call per run
+    of adjacent doubles. No rclpy message is built: on the real-time path a
+    publish of these bytes costs ~4 us against ~20-45 us for the message
+    (``Publisher.publish`` takes serialized bytes as they are).
+    """
+
+    def __init__(self, msg: Any, set_markers: Any, count: int) -> None:
+        raw, offsets = _marker_template(msg, set_markers, count)
+        self._template = raw
+        # Runs of adjacent doubles, in marker order: (struct for the run, its offset, first, last value index).
+        self._runs: list[tuple[struct.Struct, int, int, int]] = []
+        start = 0
+        for i in range(1, count + 1):
+            if i == count or offsets[i] != offsets[i - 1] + 8:
+                self._runs.append((struct.Struct(f"<{i - start}d"), offsets[start], start, i))
+                start = i
+
+    def _encode(self, stamp_ns: int, values: Any) -> bytes:
+        buf = bytearray(self._template)
+        sec, nanosec = split_stamp(stamp_ns)
+        _LE.time.pack_into(buf, _HEADER, sec, nanosec)
+        for fmt, offset, first, last in self._runs:
+            fmt.pack_into(buf, offset, *values[first:last])
+        return bytes(buf)
+
+
+class OdometryEncoder(_FixedLayoutEncoder):
+    """A planar ``nav_msgs/Odometry`` as CDR bytes, equal to rclpy's serialisation of
+    :class:`mwmr_control.nodes.conversions.OdometryWriter`'s message (``test/test_wire.py``).
+
+    Parameters
+    ----------
+    frame_id, child_frame_id : str
+        The pose's frame (REP-105 ``odom``) and the body frame of the twist (``base_link``).
+    """
+
+    def __init__(self, frame_id: str = "odom", child_frame_id: str = "base_link") -> None:
+        from mwmr_control.nodes.conversions import OdometryWriter  # (it imports this module)
+
+        def set_markers(msg: Odometry, v: list[float]) -> None:
+            p, o, t = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+            p.x, p.y, o.z, o.w, t.linear.x, t.linear.y, t.angular.z = v
+
+        super().__init__(OdometryWriter(frame_id, child_frame_id).fill(0, np.zeros(3), np.zeros(3)), set_markers, 7)
+
+    def encode(self, stamp_ns: int, pose: Any, twist_body: Any) -> bytes:
+        """Pose ``(x [m], y [m], phi [rad])`` in ``frame_id``, twist ``(vx, vy [m/s], wz [rad/s])`` in the body frame."""
+        half = 0.5 * float(pose[2])  # as frames.yaw_to_quaternion: the bytes equal the message path's
+        return self._encode(stamp_ns, (float(pose[0]), float(pose[1]), math.sin(half), math.cos(half),
+                                       float(twist_body[0]), float(twist_body[1]), float(twist_body[2])))
+
+
+class JointStateEncoder(_FixedLayoutEncoder):
+    """A ``sensor_msgs/JointState`` with fixed joint names as CDR bytes, equal to rclpy's serialisation.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Joint names, in the order of the values.
+    fields : sequence of {"position", "velocity", "effort"}
+        The arrays :meth:`encode` fills, in this order [rad, rad/s, N m]; the others stay empty.
+    """
+
+    def __init__(self, names: Any, fields: Any) -> None:
+        self.names, self.fields = list(names), tuple(fields)
+        n = len(self.names)
+        msg = JointState(name=self.names)
+        for field in self.fields:
+            setattr(msg, field, [0.0] * n)
+
+        def set_markers(m: JointState, v: list[float]) -> None:
+            for i, field in enumerate(self.fields):
+                setattr(m, field, v[i * n:(i + 1) * n])
+
+        super().__init__(msg, set_markers, n * len(self.fields))
+        self._n = n
+
+    def encode(self, stamp_ns: int, *arrays: Any) -> bytes:
+        """One array of ``len(names)`` values per field, stamped ``stamp_ns``."""
+        if len(arrays) != len(self.fields) or any(len(a) != self._n for a in arrays):
+            raise ValueError(f"expected {len(self.fields)} arrays of {self._n} values ({', '.join(self.fields)})")
+        values: list[float] = []
+        for a in arrays:
+            values.extend(map(float, a))
+        return self._encode(stamp_ns, values)
 
 # ------------------------------------------------------------------- odometry
 def odometry_from_cdr(data: bytes) -> OdometrySample:
