@@ -273,6 +273,74 @@ def test_an_encoder_jump_does_not_reach_the_observer(node_processes, probe_facto
     np.testing.assert_allclose(estimates["jump"], estimates["clean"], atol=1e-9)
 
 
+def test_realtime_encoder_observer_waits_for_the_joint_state_that_covers_the_odometry(node_processes, probe_factory):
+    """Real time, wheel_input joint_states: a base (and the simulated plant) may publish the odometry before the
+    joint state of the same instant. The observer waits for it and estimates from the encoder positions, as
+    when the joint state comes first: two observers given the two orders publish the same estimates. (The
+    velocities in the joint states are 1.5 x the encoders' mean speeds: an observer that did not wait would
+    fall back to them and estimate something else.)"""
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    domain = next_domain_id()
+    orders = ("joint_first", "odom_first")
+    for ns in orders:
+        node_processes("mwmr_control.nodes.observer_node", "-p", "lockstep:=false", "-p", "wheel_input:=joint_states",
+                       "-r", f"__ns:=/{ns}", domain_id=domain)
+    probe = probe_factory(domain)
+    qos = contract_qos(False)
+    pubs, subs, estimates = {}, [], {ns: {} for ns in orders}
+    for ns in orders:
+        pubs[ns] = (probe.node.create_publisher(Odometry, f"/{ns}/odom", qos),
+                    probe.node.create_publisher(JointState, f"/{ns}/joint_states", contract_qos(False, 50)))
+        subs.append(probe.node.create_subscription(TwistStamped, f"/{ns}/disturbance_estimate",
+                                                   lambda m, ns=ns: estimates[ns].__setitem__(
+                                                       m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                                       (m.twist.linear.x, m.twist.linear.y, m.twist.angular.z)), qos))
+    assert probe.spin_until(lambda: all(o.get_subscription_count() and j.get_subscription_count()
+                                        for o, j in pubs.values()) and all(s.get_publisher_count() for s in subs), 30.0)
+    speeds = np.array([1.0, 1.2, 0.8, 1.0])
+
+    def joint_state(k: int, stamp: int) -> JointState:
+        msg = make_joint_state(stamp, DEFAULT_WHEEL_JOINTS, velocity=1.5 * speeds)
+        msg.position = [float(p) for p in speeds * 0.1 * k]
+        return msg
+
+    def run(first_k: int, samples: int) -> list[int]:
+        """A joint state, then ``samples`` odometry samples 0.1 s apart in the two orders; their stamps."""
+        start = probe.node.get_clock().now().nanoseconds + 100_000_000
+        for ns in orders:  # both observers have fresh wheel speeds before the first odometry sample
+            pubs[ns][1].publish(joint_state(first_k - 1, start - 100_000_000))
+        probe.spin_for(0.1)
+        stamps = []
+        for i in range(samples):
+            k, stamp = first_k + i, start + i * 100_000_000
+            stamps.append(stamp)
+            joint = joint_state(k, stamp)
+            odom = make_odometry(stamp, np.array([0.01 * k, 0.002 * k, 0.001 * k]), np.zeros(3))
+            pubs["joint_first"][1].publish(joint)
+            pubs["joint_first"][0].publish(odom)
+            pubs["odom_first"][0].publish(odom)
+            probe.spin_for(0.03)  # the odometry is taken before its joint state exists
+            pubs["odom_first"][1].publish(joint)
+            probe.spin_until(lambda: probe.node.get_clock().now().nanoseconds >= stamp + 100_000_000, 1.0)
+        return stamps
+
+    # A first run while discovery settles (a sample may meet an observer that has no wheel speeds yet), then a
+    # pause longer than the observer's max_gap_s (1 s): both restart on the second run's first sample.
+    run(0, 5)
+    probe.spin_for(1.3)
+    stamps = run(6, 20)
+    wanted = set(stamps)
+    assert probe.spin_until(lambda: all(wanted <= set(e) for e in estimates.values()), 15.0), \
+        str({ns: len(wanted & set(e)) for ns, e in estimates.items()})
+    for stamp in stamps:
+        np.testing.assert_allclose(estimates["odom_first"][stamp], estimates["joint_first"][stamp], atol=1e-12)
+    moving = [estimates["joint_first"][stamp] for stamp in stamps[1:]]
+    assert np.abs(np.diff(moving, axis=0)).max() > 1e-6  # the estimates change: the comparison means something
+
+
 def test_lockstep_mpc_answers_malformed_odometry_with_a_brake(node_processes, probe_factory):
     """Bytes that do not decode as Odometry but carry a readable stamp: the lockstep MPC answers that stamp
     (the plant waits for it) with a brake, reason odom_malformed; a clean sample after it is tracked."""

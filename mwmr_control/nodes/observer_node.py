@@ -14,7 +14,11 @@ is published for that sample, so the MPC runs uncompensated and says so.
 
 Lockstep mode: odometry stamped ``t_k`` is processed once the wheel command
 stamped ``t_{k-1}`` (the one applied over the last sample) has arrived, so a
-run does not depend on message arrival order.
+run does not depend on message arrival order. Real time: each sample is
+processed on arrival with the newest wheel speeds; with ``joint_states``
+once the joint state covering its stamp has arrived (a base may publish it
+after the odometry), at the latest when the next odometry sample arrives,
+then with the newest measured velocities.
 """
 
 from __future__ import annotations
@@ -98,6 +102,8 @@ class ObserverNode(ExplainedParameters, Node):
         self._encoders = EncoderHistory()  # wheel_input joint_states: positions by stamp
         self._commands: dict[int, np.ndarray] = {}  # lockstep: command by stamp
         self._pending: dict[int, np.ndarray] = {}  # lockstep: odometry waiting for its input command
+        # Real time, joint_states: (stamp, pose) of an odometry sample whose covering joint state has not come yet.
+        self._waiting: tuple[int, np.ndarray] | None = None
         self._last_stamp: int | None = None
 
     def _reconfigure(self, touched: set[type]) -> None:
@@ -110,6 +116,7 @@ class ObserverNode(ExplainedParameters, Node):
         self.get_logger().info("parameters changed: observer restarted")
 
     def _restart(self, reason: str) -> None:
+        self._waiting = None
         self.runner.restart()
         self.diagnostics.count(reason)
 
@@ -139,6 +146,8 @@ class ObserverNode(ExplainedParameters, Node):
                 self._encoders.add(sample.stamp_ns, [sample.position[index[n]] for n in self.wheel_joints])
             if self.lockstep:
                 self._drain()
+            elif self._waiting is not None and self._encoders.position_at(self._waiting[0]) is not None:
+                self._process_waiting()
             return
         if self.lockstep:
             self._commands[sample.stamp_ns] = verdict.value
@@ -165,7 +174,21 @@ class ObserverNode(ExplainedParameters, Node):
             self._restart(R.WHEELS_STALE)  # integrating with stale wheel speeds would invent a disturbance
             self.diagnostics.set("estimate", R.WHEELS_STALE, "no estimate: wheel speeds missing or stale")
             return
+        if self._waiting is not None:  # its joint state never came: the newest measured velocities stand in
+            self._process_waiting()
+        if self.options.wheel_input == "joint_states" and self._last_stamp is not None and \
+                self._encoders.position_at(sample.stamp_ns) is None:
+            # A base (and the simulated plant) may publish the odometry before the joint state of the same
+            # instant: wait for the joint state that covers it, at the latest until the next odometry sample.
+            self._waiting = (sample.stamp_ns, verdict.value)
+            return
         self._process(sample.stamp_ns, verdict.value, self._measured_wheels(sample.stamp_ns, self._wheels))
+
+    def _process_waiting(self) -> None:
+        """Real time: estimate on the odometry sample that waited for its joint state."""
+        stamp, pose = self._waiting
+        self._waiting = None
+        self._process(stamp, pose, self._measured_wheels(stamp, self._wheels))
 
     def _measured_wheels(self, stamp: int, fallback: np.ndarray | None) -> np.ndarray | None:
         """The wheel speeds applied since the previous sample: the commands, or the encoders' mean speeds.
