@@ -30,7 +30,12 @@ Real-time: a wall timer at the odometry rate advances the plant one
 odometry period with the newest command (zeros once it is older than
 ``command_timeout_s``) and publishes every sample at its delivery time
 (measurement wall time + the sample's delay), a 50 Hz stream for 50 Hz
-odometry; the controller decimates.
+odometry; the controller decimates. Each sample's odometry goes out before
+its joint states, and the truth of a tick is published at the start of the
+next one: nothing but the odometry is on the path to the controller's
+answer (an encoder-fed observer waits for the joint state that covers an
+odometry sample). Odometry and joint states are written as CDR bytes
+(:mod:`mwmr_control.nodes.wire`), not built as rclpy messages.
 """
 
 from __future__ import annotations
@@ -47,7 +52,6 @@ from mwmr_control.model import body_to_wheel_jacobian
 from mwmr_control.nodes.conversions import (
     JOINT_STATES_DEPTH,
     NS_PER_S,
-    OdometryWriter,
     contract_qos,
     make_odometry,
     make_twist_stamped,
@@ -63,25 +67,12 @@ from mwmr_control.nodes.params import (
     refuse_unknown_parameters,
 )
 from mwmr_control.nodes.runtime import request_shutdown, run_node, steady_timer
-from mwmr_control.nodes.wire import MalformedMessage, wheel_sample_from_cdr
+from mwmr_control.nodes.wire import JointStateEncoder, MalformedMessage, OdometryEncoder, wheel_sample_from_cdr
 from mwmr_sim.nodes.options import PLANT_NODE, PlantNodeOptions
-from mwmr_sim.plant import PlantConfig
+from mwmr_sim.plant import PlantConfig, PlantMeasurement
 from mwmr_sim.scenario import load_scenario
 from mwmr_sim.sensors import SensorSample
 from mwmr_sim.simulated_base import SimulatedBase
-
-
-
-
-def make_wheel_joint_state(stamp_ns: int, names: list[str], positions: np.ndarray,
-                           velocities: np.ndarray) -> JointState:
-    """``joint_states`` as a base driver publishes it: position [rad] and velocity [rad/s] by joint name."""
-    msg = JointState()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.name = list(names)
-    msg.position = [float(v) for v in positions]
-    msg.velocity = [float(v) for v in velocities]
-    return msg
 
 
 class PlantNode(ExplainedParameters, Node):
@@ -104,10 +95,12 @@ class PlantNode(ExplainedParameters, Node):
         self.wheel_joints = list(self.options.wheel_joint_names)
         qos = contract_qos(self.lockstep)
         self.odom_pub = self.create_publisher(Odometry, "odom", qos)
-        self._odometry_writer = OdometryWriter()
+        self._odometry = OdometryEncoder()
         # Several joint-state samples per period (lockstep: all at the tick): a deeper history, so a subscriber
         # that serves the odometry first cannot lose any under load.
         self.joint_pub = self.create_publisher(JointState, "joint_states", contract_qos(self.lockstep, JOINT_STATES_DEPTH))
+        # As a base driver publishes them: encoder angle [rad] and drive speed [rad/s] by joint name.
+        self._joint_states = JointStateEncoder(self.wheel_joints, ("position", "velocity"))
         self.disturbance_pub = self.create_publisher(TwistStamped, "sim/disturbance", qos)
         self.truth_pub = self.create_publisher(Odometry, "sim/ground_truth", qos)
         self.clock_pub = self.create_publisher(Clock, "/clock", qos) if self.lockstep else None
@@ -131,6 +124,7 @@ class PlantNode(ExplainedParameters, Node):
         self._outbox: list[tuple[int, SensorSample, int]] = []
         self._delivery_timer = None
         self._samples_done = 0
+        self._truth_due: tuple[int, PlantMeasurement] | None = None  # real time: the last tick's truth, published at the next
         if self.lockstep:
             self._start_timer = steady_timer(self, 0.02, self._wait_for_peers)
         else:
@@ -173,16 +167,25 @@ class PlantNode(ExplainedParameters, Node):
         self._awaited_stamp = odometry.stamp_ns
         # The odometry first: it starts the controller's three branches. An observer on encoders waits for
         # the joint states that cover the interval (its lockstep rule), so their order does not change a run.
-        self.odom_pub.publish(self._odometry_writer.fill(odometry.stamp_ns, odometry.pose, odometry.twist_body))
+        self.odom_pub.publish(self._odometry.encode(odometry.stamp_ns, odometry.pose, odometry.twist_body))
         for sample in seen.joint_samples:
-            self.joint_pub.publish(make_wheel_joint_state(sample.stamp_ns, self.wheel_joints, sample.wheel_positions,
-                                                          sample.wheel_velocities))
-        self._publish_truth(tick_ns)  # for the log only, off the loop's path
+            self.joint_pub.publish(self._joint_states.encode(sample.stamp_ns, sample.wheel_positions,
+                                                             sample.wheel_velocities))
+        self._publish_truth(tick_ns, self.base.truth())  # for the log only, off the loop's path
 
-    def _publish_truth(self, stamp_ns: int) -> None:
-        truth = self.base.truth()
+    def _publish_truth(self, stamp_ns: int, truth: PlantMeasurement) -> None:
         self.disturbance_pub.publish(make_twist_stamped(stamp_ns, truth.disturbance_body))
         self.truth_pub.publish(make_odometry(stamp_ns, truth.pose, truth.twist_body))
+
+    def _publish_truth_due(self) -> None:
+        """Real time: the truth of the previous tick (stamped with that tick's time), if not yet published."""
+        if self._truth_due is not None:
+            stamp_ns, truth = self._truth_due
+            self._truth_due = None
+            self._publish_truth(stamp_ns, truth)
+
+    def leave(self, reason: str) -> None:  # noqa: ARG002 - run_node's hook, called before the node is destroyed
+        self._publish_truth_due()
 
     def _on_twist(self, msg: TwistStamped) -> None:
         """A body twist command (geometry_msgs/TwistStamped in base_link): wheel speeds J_v twist."""
@@ -223,6 +226,9 @@ class PlantNode(ExplainedParameters, Node):
     # --------------------------------------------------------------- real time
     def _on_realtime_tick(self) -> None:
         """One odometry period: advance with the newest command, queue the sample for its delivery time."""
+        # The previous tick's truth first: published then, it would compete for the CPU with the controller's
+        # answer to that tick's odometry (2 cores: median 0.3-0.7 ms later, benchmarks/bench_latency.py).
+        self._publish_truth_due()
         now = self.get_clock().now().nanoseconds
         timeout_ns = self.options.command_timeout_s * NS_PER_S
         if self._command_received_ns is None or now - self._command_received_ns > timeout_ns:
@@ -241,8 +247,9 @@ class PlantNode(ExplainedParameters, Node):
         for queued in self.base.sensor.drain():  # measured now; each waits for its own delay
             self._outbox.append((now + (queued.delivery_ns - queued.stamp_ns), queued, now))
         self._deliver_due()
-        self._publish_truth(now)  # after the odometry: the truth is for the log, not the control loop
+        self._truth_due = (now, self.base.truth())
         if self.options.duration_s > 0.0 and self._samples_done >= self._total_samples:
+            self._publish_truth_due()
             request_shutdown(self, 0)
 
     def _deliver_due(self) -> None:
@@ -259,9 +266,9 @@ class PlantNode(ExplainedParameters, Node):
             self._delivery_timer = self.create_timer(wait_s, self._deliver_due)
 
     def _publish_sample(self, sample: SensorSample, stamp_ns: int) -> None:
-        self.joint_pub.publish(make_wheel_joint_state(stamp_ns, self.wheel_joints, sample.wheel_positions,
-                                                      sample.wheel_velocities))
-        self.odom_pub.publish(make_odometry(stamp_ns, sample.pose, sample.twist_body))
+        """One real-time sample: the odometry (which starts the control step), then its joint states."""
+        self.odom_pub.publish(self._odometry.encode(stamp_ns, sample.pose, sample.twist_body))
+        self.joint_pub.publish(self._joint_states.encode(stamp_ns, sample.wheel_positions, sample.wheel_velocities))
 
 
 def main(args: list[str] | None = None) -> int:
