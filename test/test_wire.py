@@ -9,6 +9,7 @@ numbers), and refuse every truncated buffer with MalformedMessage.
 
 from __future__ import annotations
 
+import functools
 import math
 import random
 
@@ -305,12 +306,21 @@ def test_strings_read_as_rclpy_reads_them():
             assert key(ours(bytes(patched))) == key(expected), (msg_type.__name__, patch)
 
 
+@functools.lru_cache(maxsize=1)
+def _rosbags_types():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
 def same_fields(encoder, ours: bytes, theirs: bytes, msg_type) -> None:
     """Every field equal (compared as text, so NaN equals NaN), and every double the encoder writes bit for bit.
 
-    (Alignment padding is not compared: rclpy leaves it unset.)
+    (Alignment padding is not compared: rclpy leaves it unset. The length is the wire's, checked by rosbags'
+    size-checking reader: rclpy's serialize_message returns a longer buffer, sized by an upper bound.)
     """
-    assert len(ours) == len(theirs) and ours[:4] == theirs[:4]
+    assert len(ours) <= len(theirs) and ours[:4] == theirs[:4]
+    _rosbags_types().deserialize_cdr(ours, msg_type.__module__.split(".")[0] + "/msg/" + msg_type.__name__)
     assert repr(deserialize_message(ours, msg_type)) == repr(deserialize_message(theirs, msg_type))
     assert ours[4:12] == theirs[4:12]  # the stamp
     for fmt, offset, _first, _last in encoder._runs:

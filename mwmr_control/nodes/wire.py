@@ -304,10 +304,12 @@ def _marker_template(msg: Any, set_markers: Any, count: int) -> tuple[bytes, lis
     those fields' place.
     """
     zero = serialize_message(msg)
+    zero = zero[:_wire_length(zero, type(msg))]
     markers = (np.arange(1, count + 1, dtype=float) * math.pi * 1e-300).tolist()
     set_markers(msg, markers)
     raw = serialize_message(msg)
-    if raw[:2] != CDR_LE or len(raw) != len(zero):
+    raw = raw[:len(zero)]
+    if raw[:2] != CDR_LE or len(raw) != len(zero) or _wire_length(raw, type(msg)) != len(zero):
         raise RuntimeError(f"rclpy serialised with encapsulation {raw[:4]!r} (expected XCDR1 LE) or the markers "
                            "changed the layout")
     payload = np.frombuffer(raw[_HEADER:_HEADER + (len(raw) - _HEADER) // 8 * 8], dtype="<f8").tolist()
@@ -317,6 +319,34 @@ def _marker_template(msg: Any, set_markers: Any, count: int) -> tuple[bytes, lis
     if any(len(where.get(v, ())) != 1 for v in markers):
         raise RuntimeError(f"{type(msg).__name__} template: a marker double is missing or repeated")
     return zero, [where[v][0] for v in markers]
+
+
+def _wire_length(raw: bytes, msg_type: Any) -> int:
+    """The length of ``raw`` as a publisher puts it on the wire: up to the end of its last field.
+
+    ``serialize_message`` returns a buffer sized by an upper bound (a
+    JointState of 4 wheels: 132 bytes, on the wire 120); readers that check
+    the size, such as rosbags, refuse the longer one. The end is the shortest
+    prefix rclpy can deserialise (a payload that ends 4-aligned, as every
+    message written here does: no end padding to declare in the options).
+    """
+    def parses(n: int) -> bool:
+        try:
+            deserialize_message(raw[:n], msg_type)
+        except Exception:  # noqa: BLE001 - rclpy raises a bare RuntimeError/Exception on a short buffer
+            return False
+        return True
+
+    lo, hi = _HEADER, len(raw)  # parses(hi) is True, and parses is monotonic in n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if parses(mid):
+            hi = mid
+        else:
+            lo = mid + 1
+    if (hi - _HEADER) % 4:
+        raise RuntimeError(f"{msg_type.__name__}: a payload of {hi - _HEADER} bytes needs end padding, not written here")
+    return hi
 
 
 class _FixedLayoutEncoder:
