@@ -7,8 +7,8 @@ publishes ``wheel_commands`` (sensor_msgs/JointState, velocity [rad/s] by
 joint name), optionally ``controller_commands`` (std_msgs/Float64MultiArray
 for a ros2_control JointGroupVelocityController) and ``cmd_vel`` (the body
 twist J_r w), plus ``mpc/torque``, ``mpc/status`` (one DiagnosticArray per
-step: reason, solver status and times) and the 1 Hz ``/diagnostics``
-summary. Service ``~/enable`` (std_srvs/SetBool) ends an emergency stop
+step: reason, solver status and times; in real time T/4 after the step's
+command, off its path) and the 1 Hz ``/diagnostics`` summary. Service ``~/enable`` (std_srvs/SetBool) ends an emergency stop
 (true) or engages one (false).
 
 Safety (DESIGN.md §6): every input passes the core's input gate; the wheels
@@ -54,7 +54,6 @@ from mwmr_control.mpc_config import MpcConfig
 from mwmr_control.nodes.conversions import (
     contract_qos,
     DiagnosticsWriter,
-    JointStateWriter,
     ns_to_stamp,
 )
 from mwmr_control.nodes.diagnostics import LEVELS, DiagnosticsReporter
@@ -62,6 +61,7 @@ from mwmr_control.nodes.options import MPC_NODE, MpcNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node, steady_timer
 from mwmr_control.nodes.wire import (
+    JointStateEncoder,
     estimate_from_cdr,
     header_stamp,
     odometry_from_cdr,
@@ -77,6 +77,8 @@ ODOM_PERIOD_WEIGHT = 0.2
 GOODBYE_ACK_S = 0.5
 _REJECTED = object()  # lockstep placeholder for an odometry the gate refused
 _ZERO4 = np.zeros(4)
+#: Real time: the per-step torque and status go out this fraction of T after the command (see ``_queue_status``).
+STATUS_DELAY_FRACTION = 0.25
 #: Keys of the per-step ``mpc/status`` (in this order; values as strings, times in ms).
 STEP_STATUS_KEYS = ("stamp_ns", "reason", "solver_status", "solve_time_ms", "step_time_ms", "iterations",
                     "compensation", "speed_scale", "acceleration_scale")
@@ -125,8 +127,9 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             self.twist_pub = self.create_publisher(twist_type, "cmd_vel", qos, qos_overriding_options=overridable)
         self.torque_pub = self.create_publisher(JointState, "mpc/torque", qos) if o.publish_step_status else None
         self.status_pub = self.create_publisher(DiagnosticArray, "mpc/status", qos) if o.publish_step_status else None
-        self._command_writer = JointStateWriter(self.wheel_joints, "velocity")
-        self._torque_writer = JointStateWriter(self.wheel_joints, "effort")
+        # Written as CDR bytes (mwmr_control.nodes.wire): no rclpy message is built on the command's path.
+        self._command_encoder = JointStateEncoder(self.wheel_joints, ("velocity",))
+        self._torque_encoder = JointStateEncoder(self.wheel_joints, ("effort",))
         self._status_writer = DiagnosticsWriter(f"{self.get_name()}: step", STEP_STATUS_KEYS, o.hardware_id)
         # Lockstep runs without /clock (one subscriber fewer on the plant's critical path): stamps that are not
         # an answer to a sample (diagnostics, a goodbye zero) come from the newest accepted odometry stamp.
@@ -136,8 +139,14 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         steady_timer(self, o.diagnostics_period_s, self._check_other_publishers)
         install_validator(self, self.sections.values(), self._reconfigure)
         refuse_unknown_parameters(self)
+        self._status_due: list[tuple[TrackerOutput, int]] = []
+        self._status_timer = None
         if not self.lockstep:
             steady_timer(self, self.sample_time_s / 2.0, self._watchdog)
+            if self.status_pub is not None:
+                self._status_timer = steady_timer(self, STATUS_DELAY_FRACTION * self.sample_time_s,
+                                                  self._publish_status_due)
+                self._status_timer.cancel()  # armed by the first step
         if o.autostart:
             self.trigger_configure()
             self.trigger_activate()
@@ -190,6 +199,7 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         """Called by run_node before the node is destroyed: zero on every command output, acknowledged."""
         self._active = False
         self._publish_zero(R.SHUTDOWN)
+        self._publish_status_due()
         for pub in (self.command_pub, self.controller_pub, self.twist_pub):
             if pub is not None:
                 pub.wait_for_all_acked(Duration(seconds=GOODBYE_ACK_S))
@@ -469,13 +479,13 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self._last_sent = (time.monotonic(), stamp_ns)
         self.diagnostics.count(out.reason)
         if self.status_pub is not None:
-            self._publish_status(out, stamp_ns)
+            self._queue_status(out, stamp_ns)
         self.diagnostics.set("control", out.reason, _message(out), estop=self._estop,
                              compensation="on" if out.compensated else "off")
 
     def _publish_command(self, command: np.ndarray, stamp_ns: int) -> None:
         if self.command_pub is not None:
-            self.command_pub.publish(self._command_writer.fill(stamp_ns, command))
+            self.command_pub.publish(self._command_encoder.encode(stamp_ns, command))
         if self.controller_pub is not None:
             self.controller_pub.publish(Float64MultiArray(data=[float(command[i]) for i in self._controller_order]))
         if self.twist_pub is not None:
@@ -503,10 +513,34 @@ class MpcNode(ExplainedParameters, LifecycleNode):
         self.diagnostics.count(reason)
         self.diagnostics.set("control", reason, f"wheels at zero: {reason}")
 
+    def _queue_status(self, out: TrackerOutput, stamp_ns: int) -> None:
+        """The step's torque and status: at once in lockstep; in real time T/4 later, in order.
+
+        Why later: published right after the command, they would take the
+        CPU while the base driver (and the observer and recorder) receive
+        that command: on 2 cores 0.3-0.6 ms of the command's latency
+        (benchmarks/bench_latency.py). Every step still gets its status,
+        stamped like its command.
+        """
+        if self._status_timer is None:
+            self._publish_status(out, stamp_ns)
+            return
+        self._status_due.append((out, stamp_ns))
+        if self._status_timer.is_canceled():
+            self._status_timer.reset()
+
+    def _publish_status_due(self) -> None:
+        """Real time: publish the queued statuses (the one-shot timer's callback)."""
+        if self._status_timer is not None:
+            self._status_timer.cancel()
+        due, self._status_due = self._status_due, []
+        for out, stamp_ns in due:
+            self._publish_status(out, stamp_ns)
+
     def _publish_status(self, out: TrackerOutput, stamp_ns: int) -> None:
         mpc = out.mpc
         if self.torque_pub is not None:
-            self.torque_pub.publish(self._torque_writer.fill(stamp_ns, mpc.torque if mpc is not None else _ZERO4))
+            self.torque_pub.publish(self._torque_encoder.encode(stamp_ns, mpc.torque if mpc is not None else _ZERO4))
         values = (stamp_ns, out.reason, mpc.status if mpc is not None else "not run",
                   (mpc.solve_time_s if mpc is not None else 0.0) * 1e3,
                   (mpc.step_time_s if mpc is not None else 0.0) * 1e3,
