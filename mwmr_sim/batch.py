@@ -76,6 +76,8 @@ class RunLog:
     observer_resets, estimate_rejections, gain_limitations : the observer's counters at the end
     observer_events : (time [s], reason code) of every observer event
     tracker_reasons : {reason code: steps} of every step the tracker did not report ``ok``
+    previous_wheel_command : (4,) the command sent before the first sample [rad/s]; None: the base
+        started at rest (zeros). A real-time log can start while the controller already runs.
     """
 
     controller: str
@@ -105,6 +107,7 @@ class RunLog:
     gain_limitations: int = 0
     observer_events: list[tuple[float, str]] = field(default_factory=list)
     tracker_reasons: dict[str, int] = field(default_factory=dict)
+    previous_wheel_command: np.ndarray | None = None
 
 
 

@@ -76,6 +76,13 @@ class TopicSeries:
         idx = np.clip(idx, 0, len(s) - 1)
         return v[idx]
 
+    def before(self, stamp: int) -> np.ndarray | None:
+        """The value of the newest sample stamped before ``stamp`` [ns], or None."""
+        earlier = self.stamps < stamp
+        if not earlier.any():
+            return None
+        return self.values[np.flatnonzero(earlier)[np.argmax(self.stamps[earlier])]]
+
 
 def decode_series(contents: LogContents, decode: Callable, topic: str, extract: Callable[[Any], list[float]],
                   width: int) -> TopicSeries:
@@ -172,6 +179,13 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         reference_rows = series("/reference/odom", reference_state, 6)
     twist = lambda m: [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z]  # noqa: E731
     torque = series("/mpc/torque", _wheels(wheel_joints, "effort"), 4)
+    # What the controller sent before the first sample (a real-time log starts while it already runs: its
+    # first sample is not its first step); zeros when nothing was (the base starts at rest).
+    torque_log = decode_series(contents, decode, "/mpc/torque", _wheels(wheel_joints, "effort"), 4)
+    torque_before = torque_log.before(stamps[0])
+    if torque_before is None:
+        torque_before = np.zeros(4)
+    command_before = commands.before(stamps[0])
     wheel_command = commands.at(stamps, exact)
     steps = step_status(contents, decode)
     solve, step, solved, compensated, reasons = _step_figures(steps, commands, stamps, exact)
@@ -186,7 +200,7 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         disturbance=series("/sim/disturbance", twist, 3),
         estimate=series("/disturbance_estimate", twist, 3),
         torque=torque,
-        torque_rate=np.diff(np.vstack([np.zeros((1, 4)), torque]), axis=0),
+        torque_rate=np.diff(np.vstack([torque_before, torque]), axis=0),
         solve_time_s=solve,
         step_time_s=step,
         solved=solved,
@@ -194,6 +208,7 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         compensated=compensated,
         non_finite_commands=0,  # a logged non-finite command is counted by run_metrics from wheel_command itself
         tracker_reasons=reasons,
+        previous_wheel_command=command_before,
     )
 
 

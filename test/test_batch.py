@@ -35,6 +35,29 @@ def test_commands_obey_limits_and_coupling(rectangle_runs):
         assert m["solver_failures"] == 0
 
 
+def test_acceleration_violations_are_counted_over_the_real_sample_interval(rectangle_runs):
+    """A real-time log's samples are T apart only on average: a command that changes by a_max dt over an
+    interval dt > T keeps the limit; one that changes by more than a_max dt does not."""
+    import dataclasses
+
+    scenario, logs = rectangle_runs
+    log = logs["avpsmo"]
+    a_max, t = scenario.limits.max_wheel_acceleration_rad_s2, scenario.sample_time_s
+    jitter = np.where(np.arange(len(log.time_s)) % 2 == 1, 0.0003, 0.0)  # every other sample 0.3 ms late
+    time_s = log.time_s + jitter
+    dt = np.diff(time_s, prepend=time_s[0] - t)
+    assert dt.max() > t
+    # Wheels that speed up and slow down at a_max over each real interval (1e-9 inside it), 4 rad/s at most.
+    sign = np.where((np.arange(len(dt)) // 2) % 2 == 0, 1.0, -1.0)
+    command = np.cumsum(sign * (a_max * dt - 1e-9))[:, None] * np.ones(4)
+    assert np.abs(command).max() < min(4.1, scenario.limits.max_wheel_speed_rad_s)
+    kept = run_metrics(dataclasses.replace(log, time_s=time_s, wheel_command=command), scenario)
+    assert kept["constraint_violations"] == 0, "a_max dt over a 0.3 ms longer interval is within the limit"
+    command[51:] += sign[51] * 2e-6 * a_max * dt[51]  # one step (at a late sample) 2e-6 beyond the limit
+    broken = run_metrics(dataclasses.replace(log, time_s=time_s, wheel_command=command), scenario)
+    assert broken["constraint_violations"] == 1
+
+
 def test_observer_estimate_converges(rectangle_runs):
     scenario, logs = rectangle_runs
     m = run_metrics(logs["avpsmo"], scenario)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -91,6 +92,10 @@ def test_realtime_sim_runs_to_the_end(tmp_path):
     result = run_sim(tmp_path, "--realtime", "--duration", "3")
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "real-time factor" in result.stdout and (tmp_path / "out" / "metrics.json").exists()
+    # The plant waits for /sim/start, so the log holds the run from its first command (a ramp from rest), and
+    # the acceleration limit is checked over the real interval between samples: no violation is counted.
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())["per_run"][0]
+    assert metrics["constraint_violations"] == 0, metrics
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -35,8 +35,9 @@ class PlantNodeOptions:
     expected_odom_subscribers: int = param(3, "lockstep start condition: matched odom subscribers (observer, mpc "
                                            "and reference [+ recorder])", "subscribers", lower=0, upper=100,
                                            read_only=True)
-    wait_for_start_signal: bool = param(False, "lockstep: also wait for a message on /sim/start (mwmr sim sends it "
-                                        "after discovery)", read_only=True)
+    wait_for_start_signal: bool = param(False, "do not step before a message on /sim/start (mwmr sim sends it "
+                                        "after discovery, so the log holds the whole run); lockstep also waits for "
+                                        "its peers", read_only=True)
     command_input: str = param("wheels", "what the simulated base takes: wheels (sensor_msgs/JointState on "
                                "wheel_commands) or twist (geometry_msgs/TwistStamped on cmd_vel, turned into wheel "
                                "speeds with J_v of the nominal robot, as a base driver does)",

@@ -24,7 +24,9 @@ since ``t_{k-1}`` (each with its own stamp), and waits for the wheel command sta
 ``t_m``, holds it over ``[t_k, t_{k+1}]``. When nothing new was delivered in
 a period the same sample is published again (same stamp) and answered again.
 It starts once its odometry has the expected number of matched subscribers
-and a command publisher is matched, and exits after ``duration_s``.
+and a command publisher is matched, and exits after ``duration_s``. In
+either mode ``wait_for_start_signal`` (set by ``mwmr sim``) also waits for a
+message on ``/sim/start``, sent once every node is discovered.
 
 Real-time: a wall timer at the odometry rate advances the plant one
 odometry period with the newest command (zeros once it is older than
@@ -226,6 +228,8 @@ class PlantNode(ExplainedParameters, Node):
     # --------------------------------------------------------------- real time
     def _on_realtime_tick(self) -> None:
         """One odometry period: advance with the newest command, queue the sample for its delivery time."""
+        if not self._start_signal:  # mwmr sim: the run (and its log) starts once every node is discovered
+            return
         # The previous tick's truth first: published then, it would compete for the CPU with the controller's
         # answer to that tick's odometry (2 cores: median 0.3-0.7 ms later, benchmarks/bench_latency.py).
         self._publish_truth_due()
