@@ -26,9 +26,10 @@ Usage: ``.venv/bin/python benchmarks/bench_latency.py [--blocks 4] [--block-s 12
 ``--rt-priority P`` measures the floor and the pipeline under SCHED_FIFO as ``mwmr sim --realtime
 --rt-priority P`` runs the nodes (the observer and the recorder 10 lower).
 
-The nodes run as they ship: rclpy's EventsExecutor (``MWMR_EXECUTOR=single`` for the
-SingleThreadedExecutor), the recorder at nice 10 (as ``mwmr sim --realtime``), the
-shipped Fast DDS profile. The floor echo is bare rclpy (SingleThreadedExecutor).
+The nodes run as they ship and as ``mwmr sim --realtime`` starts them: rclpy's EventsExecutor
+(``MWMR_EXECUTOR=single`` for the SingleThreadedExecutor), the observer and the recorder at nice 19
+(``mwmr_control.scheduling.OFF_PATH_NICENESS``; ``--nice observer_node=0`` to compare), the shipped
+Fast DDS profile. The floor echo is bare rclpy (SingleThreadedExecutor).
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-# As mwmr sim --realtime; 0 (not passed) when measuring a version of the package from before the parameter.
-REALTIME_RECORDER_NICENESS = getattr(importlib.import_module("mwmr_sim.tools.sim"), "REALTIME_RECORDER_NICENESS", 0)
+# As mwmr sim --realtime starts the nodes ({} when measuring a version of the package from before the policy).
+OFF_PATH_NICENESS = getattr(importlib.import_module("mwmr_control.scheduling"), "OFF_PATH_NICENESS", {})
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 JOINTS = ["front_left_wheel_joint", "front_right_wheel_joint", "rear_left_wheel_joint", "rear_right_wheel_joint"]
 MODULES = {
@@ -148,7 +149,7 @@ def stop(processes: dict[str, subprocess.Popen]) -> None:
 
 def measure(blocks: int, block_s: float, domain: int, echo_domain: int, log_dir: Path,
             modules: dict[str, str] = MODULES, nice: dict[str, int] | None = None, stages: bool = False,
-            recorder_niceness: int = REALTIME_RECORDER_NICENESS) -> dict:
+            recorder_niceness: int = 0) -> dict:
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
@@ -174,7 +175,7 @@ def measure(blocks: int, block_s: float, domain: int, echo_domain: int, log_dir:
             args = [sys.executable, "-m", module, "--ros-args", "-p", "lockstep:=false"]
             if name == "recorder_node":
                 args = [sys.executable, "-m", module, "--ros-args", "-p", f"output:={log_dir / 'bench.mcap'}"]
-                if recorder_niceness:  # as mwmr sim --realtime
+                if recorder_niceness:  # the recorder's own parameter (mwmr sim sets the nice value at the start)
                     args += ["-p", f"niceness:={recorder_niceness}"]
             log = open(log_dir / f"{name}.log", "w")
             logs.append(log)
@@ -402,8 +403,9 @@ def main() -> int:
     parser.add_argument("--module", action="append", default=[], metavar="NODE=MODULE",
                         help="run NODE (e.g. mpc_node) from another module, to compare a candidate implementation")
     parser.add_argument("--logs", type=Path, default=None, help="keep the node logs here")
-    parser.add_argument("--recorder-niceness", type=int, default=REALTIME_RECORDER_NICENESS,
-                        help="the recorder's niceness parameter (0: not passed; the default is mwmr sim --realtime's)")
+    parser.add_argument("--recorder-niceness", type=int, default=0,
+                        help="the recorder's niceness parameter (0: not passed; mwmr sim --realtime starts the "
+                             "recorder at nice 19 instead, as this benchmark does by default)")
     parser.add_argument("--stages", action="store_true",
                         help="also split the pipeline latency: odometry stamp -> /odom at this probe (plant tick + "
                              "one hop), the MPC's own step (mpc/status step_time_ms), the rest (the MPC callback "
@@ -443,11 +445,11 @@ def main() -> int:
         modules[node] = module
     if modules != MODULES:
         print("modules: " + ", ".join(f"{n}={m}" for n, m in modules.items() if MODULES[n] != m))
-    nice = {}
+    nice = {} if args.fifo else dict(OFF_PATH_NICENESS)  # as mwmr sim --realtime (under FIFO: --rt-priority's steps)
     for item in args.nice:
         node, _, step = item.partition("=")
-        if node not in MODULES or not step.isdigit():
-            parser.error(f"--nice {item!r}: expected NODE=N with NODE one of {', '.join(MODULES)}")
+        if node not in MODULES or not step.isdigit() or int(step) > 19:
+            parser.error(f"--nice {item!r}: expected NODE=N with NODE one of {', '.join(MODULES)} and N 0 to 19")
         nice[node] = int(step)
     if nice:
         print("lowered priority: " + ", ".join(f"{n} by {v}" for n, v in nice.items()))

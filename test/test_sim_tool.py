@@ -96,6 +96,11 @@ def test_realtime_sim_runs_to_the_end(tmp_path):
     # the acceleration limit is checked over the real interval between samples: no violation is counted.
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())["per_run"][0]
     assert metrics["constraint_violations"] == 0, metrics
+    # Read back from the running processes: the nodes off the command's path yield the CPU (nice 19).
+    line = next(x for x in result.stdout.splitlines() if x.startswith("[mwmr sim] scheduling:"))
+    for node, nice in [("plant_node", 0), ("reference_node", 0), ("mpc_node", 0), ("observer_node", 19),
+                       ("recorder_node", 19)]:
+        assert f"{node} SCHED_OTHER nice {nice}" in line, line
 
 
 @pytest.mark.parametrize("extra, message", [

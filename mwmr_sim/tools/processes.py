@@ -67,24 +67,27 @@ class Child:
 
 
 def start_child(name: str, argv: list[str], env: dict[str, str], log_dir: Path,
-                fifo_priority: int | None = None) -> Child:
+                fifo_priority: int | None = None, niceness: int = 0) -> Child:
     """Start ``argv`` with its stdout and stderr in ``log_dir/<name>.log``.
 
-    With ``fifo_priority`` the process starts under SCHED_FIFO at that priority (set before exec, so
-    every thread it creates, DDS's included, inherits it); check :func:`fifo_permitted` first.
+    With ``fifo_priority`` the process starts under SCHED_FIFO at that priority, with ``niceness`` at that
+    nice value (both set before exec, so every thread it creates, DDS's included, inherits them); check
+    :func:`fifo_permitted` first.
     """
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / f"{name}.log"
     log = open(log_path, "w")
-    setup = _die_with_parent if fifo_priority is None else functools.partial(_fifo_child, fifo_priority)
     process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                               preexec_fn=setup)
+                               preexec_fn=functools.partial(_child_setup, fifo_priority, niceness))
     return Child(name, process, log_path, log)
 
 
-def _fifo_child(priority: int) -> None:  # runs in the child before exec
+def _child_setup(fifo_priority: int | None, niceness: int) -> None:  # runs in the child before exec
     _die_with_parent()
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    if niceness:
+        os.nice(niceness)
+    if fifo_priority is not None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
 
 
 def fifo_permitted(priority: int) -> str | None:

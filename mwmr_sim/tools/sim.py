@@ -28,7 +28,7 @@ from mwmr_control.validation import ConfigError
 from mwmr_sim.batch import CONTROLLER_TO_OBSERVER
 from mwmr_sim.ros_yaml import config_parameters, dump_parameters
 from mwmr_sim.scenario import Scenario, load_scenario
-from mwmr_control.scheduling import fifo_priority
+from mwmr_control.scheduling import OFF_PATH_NICENESS, fifo_priority
 from mwmr_sim.tools.processes import (
     Child,
     fifo_permitted,
@@ -67,8 +67,6 @@ def loop_endpoints(observer_wheel_input: str, command_interface: str = "wheels",
 
 
 RECORDER_MODULE = "mwmr_sim.nodes.recorder_node"
-#: nice increment of the recorder in real-time mode (benchmarks/bench_latency.py measures with it).
-REALTIME_RECORDER_NICENESS = 10
 DISCOVERY_TIMEOUT_S = 60.0
 RECORDED = ["/odom", "/joint_states", "/wheel_commands", "/cmd_vel", "/reference/trajectory", "/reference/odom",
             "/disturbance_estimate", "/sim/disturbance", "/sim/ground_truth", "/mpc/torque", "/mpc/status",
@@ -130,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="how the MPC drives the simulated base: wheel speeds (JointState on wheel_commands) or a "
                              "body twist (TwistStamped on cmd_vel, as mecanum_drive_controller takes)")
     parser.add_argument("--realtime", action="store_true",
-                        help="real-time mode: the plant steps on a wall timer instead of waiting for commands")
+                        help="real-time mode: the plant steps on a wall timer instead of waiting for commands; the "
+                             "observer and the recorder run at nice 19 (off the odometry -> command path)")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="PRIO",
                         help="with --realtime: run the nodes under SCHED_FIFO at PRIO (1-98), the observer and the "
                              "recorder 10 lower (they are off the odometry -> command path), as a real base's "
@@ -225,6 +224,11 @@ class SimPlan:
     command_interface: str = "wheels"
     fifo_priorities: dict[str, int] | None = None  # SCHED_FIFO priority per node (--rt-priority), or None
 
+    @property
+    def niceness(self) -> dict[str, int]:
+        """Nice value per node: real time under the normal scheduler, the nodes off the command's path yield."""
+        return {} if self.lockstep or self.fifo_priorities else dict(OFF_PATH_NICENESS)
+
 
 @dataclass
 class SimTimes:
@@ -275,9 +279,7 @@ def prepare(args: argparse.Namespace) -> SimPlan:
                 "mwmr_parameters": {node: path.read_text() for node, path in generated.items()}}
     recorder_file = out / "params" / "recorder_node.yaml"
     recorder_file.write_text(dump_parameters({"output": str(record), "topics": RECORDED, "use_sim_time": lockstep,
-                                              "metadata_json": json.dumps(metadata),
-                                              # Real time: the recorder yields the CPU to the loop.
-                                              "niceness": 0 if lockstep else REALTIME_RECORDER_NICENESS}))
+                                              "metadata_json": json.dumps(metadata)}))
     param_files = {node: [path] for node, path in generated.items()}
     param_files["recorder_node"] = [recorder_file]
     if args.params_dir is not None:  # the user's files apply after the scenario's
@@ -303,7 +305,7 @@ def launch(plan: SimPlan) -> list[Child]:
     for node, module in modules.items():
         try:
             children.append(start_child(node, node_command(module, plan.param_files[node]), plan.env, log_dir,
-                                        fifo.get(node)))
+                                        fifo.get(node), plan.niceness.get(node, 0)))
         except (OSError, subprocess.SubprocessError) as exc:  # e.g. SCHED_FIFO refused in the child
             stop_children(children)
             raise SimFailure(1, f"could not start {node}: {exc}") from exc
@@ -380,7 +382,7 @@ def run_sim(args: argparse.Namespace) -> tuple[int, dict[str, Any] | None]:
         print(f"[mwmr sim] {plan.scenario.name} run {plan.scenario.run_index}, controller {plan.controller}, "
               f"{'lockstep' if plan.lockstep else 'real-time'}, {plan.duration_s:.1f} s simulated; ROS_DOMAIN_ID="
               f"{plan.env['ROS_DOMAIN_ID']} (localhost only); logs in {plan.out / 'logs'}", flush=True)
-        if plan.fifo_priorities:  # read back from the processes, not restated from the plan
+        if not plan.lockstep:  # read back from the processes, not restated from the plan
             print("[mwmr sim] scheduling: " + ", ".join(f"{c.name} {scheduling_of(c.process.pid)}" for c in children),
                   flush=True)
         wait_for_discovery(monitor, children, plan)
