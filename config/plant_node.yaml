@@ -19,7 +19,8 @@
     # lockstep start condition: matched odom subscribers (observer, mpc and reference [+ recorder])
     #   [subscribers]; an integer in [0, 100]; read-only
     expected_odom_subscribers: 3
-    # lockstep: also wait for a message on /sim/start (mwmr sim sends it after discovery); read-only
+    # do not step before a message on /sim/start (mwmr sim sends it after discovery, so the log holds the whole
+    #   run); lockstep also waits for its peers; read-only
     wait_for_start_signal: false
     # what the simulated base takes: wheels (sensor_msgs/JointState on wheel_commands) or twist
     #   (geometry_msgs/TwistStamped on cmd_vel, turned into wheel speeds with J_v of the nominal robot, as a

@@ -96,6 +96,19 @@ def test_realtime_sim_runs_to_the_end(tmp_path):
     # the acceleration limit is checked over the real interval between samples: no violation is counted.
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())["per_run"][0]
     assert metrics["constraint_violations"] == 0, metrics
+    # Real time publishes each step's status T/4 after its command: every step still has one, stamped like it.
+    from mcap_ros2.reader import read_ros2_messages
+
+    stamps: dict[str, list[int]] = {"/odom": [], "/wheel_commands": [], "/mpc/status": []}
+    for m in read_ros2_messages(str(tmp_path / "out" / "run.mcap"), topics=list(stamps)):
+        stamps[m.channel.topic].append(m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec)
+    # From the first step that answers an odometry sample (before it: the MPC's brakes while it waits for the
+    # plant, some sent before the recorder had matched the MPC).
+    start = min(set(stamps["/odom"]) & set(stamps["/wheel_commands"]))
+    commands = [s for s in stamps["/wheel_commands"] if s >= start]
+    statuses = [s for s in stamps["/mpc/status"] if s >= start]
+    # The goodbye zero has no status; every other command has one, with its stamp.
+    assert set(statuses) <= set(commands) and len(statuses) >= len(commands) - 1 > 20, (len(statuses), len(commands))
     # Read back from the running processes: the nodes off the command's path yield the CPU (nice 19).
     line = next(x for x in result.stdout.splitlines() if x.startswith("[mwmr sim] scheduling:"))
     for node, nice in [("plant_node", 0), ("reference_node", 0), ("mpc_node", 0), ("observer_node", 19),

@@ -8,8 +8,9 @@ joint name), optionally ``controller_commands`` (std_msgs/Float64MultiArray
 for a ros2_control JointGroupVelocityController) and ``cmd_vel`` (the body
 twist J_r w), plus ``mpc/torque``, ``mpc/status`` (one DiagnosticArray per
 step: reason, solver status and times; in real time T/4 after the step's
-command, off its path) and the 1 Hz ``/diagnostics`` summary. Service ``~/enable`` (std_srvs/SetBool) ends an emergency stop
-(true) or engages one (false).
+command, off its path) and the 1 Hz ``/diagnostics`` summary. Service
+``~/enable`` (std_srvs/SetBool) ends an emergency stop (true) or engages
+one (false).
 
 Safety (DESIGN.md §6): every input passes the core's input gate; the wheels
 brake to zero at the acceleration limit whenever the controller cannot vouch
