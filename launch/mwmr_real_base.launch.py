@@ -7,6 +7,9 @@
     # the MPC under SCHED_FIFO 50 (the observer at 40), as a control loop usually runs:
     ros2 launch mwmr_control mwmr_real_base.launch.py rt_priority:=50
 
+    # the normal scheduler, the observer yielding the CPU to the MPC (as mwmr sim --realtime runs it):
+    ros2 launch mwmr_control mwmr_real_base.launch.py observer_nice:=19
+
     # a base that takes a body twist (mecanum_drive_controller ~/reference, Ridgeback-style cmd_vel):
     ros2 launch mwmr_control mwmr_real_base.launch.py twist_output:=twist_stamped \\
         cmd_vel:=/mecanum_drive_controller/reference
@@ -26,7 +29,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from mwmr_control.scheduling import MAX_FIFO_PRIORITY, fifo_priority
+from mwmr_control.scheduling import MAX_FIFO_PRIORITY, OFF_PATH_NICENESS, fifo_priority
 
 PACKAGE = "mwmr_control"
 EXECUTABLES = ("observer_node", "mpc_node")
@@ -46,12 +49,17 @@ ARGUMENTS = (
     ("use_sim_time", "false", "use /clock"),
     ("rt_priority", "0", "SCHED_FIFO priority of mpc_node (1-98; the observer 10 lower, as mwmr sim --rt-priority); "
                          "0: the normal scheduler. Needs root, CAP_SYS_NICE or an rtprio limit"),
+    ("observer_nice", "0", "nice value of observer_node under the normal scheduler (0-19; mwmr sim --realtime uses "
+                           f"{OFF_PATH_NICENESS['observer_node']}: it is off the odometry -> command path); "
+                           "ignored with rt_priority"),
 )
 
 
-def _prefix(priority: int) -> dict:
-    """``Node`` keyword for a process under SCHED_FIFO at ``priority`` (none for 0)."""
-    return {"prefix": f"chrt -f {priority}"} if priority > 0 else {}
+def _prefix(priority: int, nice: int = 0) -> dict:
+    """``Node`` keyword for a process under SCHED_FIFO at ``priority``, else at nice ``nice`` (none for 0, 0)."""
+    if priority > 0:
+        return {"prefix": f"chrt -f {priority}"}
+    return {"prefix": f"nice -n {nice}"} if nice > 0 else {}
 
 
 def _nodes(context, *args, **kwargs):
@@ -66,6 +74,13 @@ def _nodes(context, *args, **kwargs):
         raise ValueError(refused) from None
     if not 0 <= priority <= MAX_FIFO_PRIORITY:
         raise ValueError(refused)
+    refused = f"observer_nice:={value['observer_nice']} is invalid: allowed 0 to 19"
+    try:
+        observer_nice = int(value["observer_nice"])
+    except ValueError:
+        raise ValueError(refused) from None
+    if not 0 <= observer_nice <= 19:
+        raise ValueError(refused)
 
     def params(node: str, given: str, extra: dict) -> list:
         return [given or os.path.join(share, "config", f"{node}.yaml"), {**common, **extra}]
@@ -76,7 +91,7 @@ def _nodes(context, *args, **kwargs):
                                            {"wheel_input": value["wheel_input"]}),
         remappings=[("odom", value["odom"]), ("joint_states", value["joint_states"]),
                     ("wheel_commands", value["wheel_commands"])],
-        **_prefix(fifo_priority("observer_node", priority, "rt_priority:=") if priority else 0),
+        **_prefix(fifo_priority("observer_node", priority, "rt_priority:=") if priority else 0, observer_nice),
     )
     mpc = Node(
         package=PACKAGE, executable="mpc_node", name="mpc_node", namespace=value["namespace"], output="screen",

@@ -201,6 +201,13 @@ def test_real_base_launch_file_starts_only_observer_and_mpc_with_the_given_topic
     for bad in ("99", "high"):
         with pytest.raises(ValueError, match="allowed 0"):
             launch_actions(path, {"rt_priority": bad})
+    observer, mpc = launch_actions(path, {"observer_nice": "19"})
+    assert observer.kwargs["prefix"] == "nice -n 19" and "prefix" not in mpc.kwargs
+    observer, _ = launch_actions(path, {"observer_nice": "19", "rt_priority": "50"})
+    assert observer.kwargs["prefix"] == "chrt -f 40"  # SCHED_FIFO ignores nice values
+    for bad in ("20", "-1", "low"):
+        with pytest.raises(ValueError, match="observer_nice:=.* allowed 0 to 19"):
+            launch_actions(path, {"observer_nice": bad})
 
 
 def test_package_xml_names_only_keys_that_exist():
