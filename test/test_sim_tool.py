@@ -97,11 +97,14 @@ def test_realtime_sim_runs_to_the_end(tmp_path):
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())["per_run"][0]
     assert metrics["constraint_violations"] == 0, metrics
     # Real time publishes each step's status T/4 after its command: every step still has one, stamped like it.
-    from mcap_ros2.reader import read_ros2_messages
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
 
     stamps: dict[str, list[int]] = {"/odom": [], "/wheel_commands": [], "/mpc/status": []}
-    for m in read_ros2_messages(str(tmp_path / "out" / "run.mcap"), topics=list(stamps)):
-        stamps[m.channel.topic].append(m.ros_msg.header.stamp.sec * 10**9 + m.ros_msg.header.stamp.nanosec)
+    with open(tmp_path / "out" / "run.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, msg in reader.iter_decoded_messages(topics=list(stamps)):
+            stamps[channel.topic].append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     # From the first step that answers an odometry sample (before it: the MPC's brakes while it waits for the
     # plant, some sent before the recorder had matched the MPC).
     start = min(set(stamps["/odom"]) & set(stamps["/wheel_commands"]))
