@@ -76,8 +76,11 @@ class RunLog:
     observer_resets, estimate_rejections, gain_limitations : the observer's counters at the end
     observer_events : (time [s], reason code) of every observer event
     tracker_reasons : {reason code: steps} of every step the tracker did not report ``ok``
-    previous_wheel_command : (4,) the command sent before the first sample [rad/s]; None: the base
+    previous_wheel_command : (4,) the command sent before the first sample's [rad/s]; None: the base
         started at rest (zeros). A real-time log can start while the controller already runs.
+    command_time_s : (N,) the stamp of the command in effect at each sample, on ``time_s``'s clock [s]; None:
+        the samples are the commands. A real-time log's samples (the plant's ticks, e.g. 50 Hz) need not be.
+    previous_command_time_s : the stamp of ``previous_wheel_command`` [s]; None: T before the first.
     """
 
     controller: str
@@ -108,6 +111,8 @@ class RunLog:
     observer_events: list[tuple[float, str]] = field(default_factory=list)
     tracker_reasons: dict[str, int] = field(default_factory=dict)
     previous_wheel_command: np.ndarray | None = None
+    command_time_s: np.ndarray | None = None
+    previous_command_time_s: float | None = None
 
 
 

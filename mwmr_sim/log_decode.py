@@ -62,19 +62,27 @@ class TopicSeries:
 
     def at(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
         """Values at ``stamps``: exact matches, or the newest earlier sample."""
+        idx = self._index(stamps, exact)
+        return None if idx is None else self.values[idx]
+
+    def stamps_at(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
+        """The stamps [ns] of the samples :meth:`at` picks."""
+        idx = self._index(stamps, exact)
+        return None if idx is None else self.stamps[idx]
+
+    def _index(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
         if len(self.stamps) == 0:
             return None
         order = np.argsort(self.stamps, kind="stable")
-        s, v = self.stamps[order], self.values[order]
-        idx = np.searchsorted(s, stamps, side="right") - 1
+        s = self.stamps[order]
         if exact:
             idx_exact = np.searchsorted(s, stamps, side="left")
             ok = (idx_exact < len(s)) & (s[np.minimum(idx_exact, len(s) - 1)] == stamps)
             if not ok.all():
                 return None
-            return v[idx_exact]
-        idx = np.clip(idx, 0, len(s) - 1)
-        return v[idx]
+            return order[idx_exact]
+        idx = np.clip(np.searchsorted(s, stamps, side="right") - 1, 0, len(s) - 1)
+        return order[idx]
 
     def before(self, stamp: int) -> np.ndarray | None:
         """The value of the newest sample stamped before ``stamp`` [ns], or None."""
@@ -179,13 +187,16 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         reference_rows = series("/reference/odom", reference_state, 6)
     twist = lambda m: [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z]  # noqa: E731
     torque = series("/mpc/torque", _wheels(wheel_joints, "effort"), 4)
-    # What the controller sent before the first sample (a real-time log starts while it already runs: its
-    # first sample is not its first step); zeros when nothing was (the base starts at rest).
+    # What the controller sent before the first sample's command and torque (a real-time log starts while it
+    # already runs: its first sample is not its first step); zeros when nothing was (the base starts at rest).
     torque_log = decode_series(contents, decode, "/mpc/torque", _wheels(wheel_joints, "effort"), 4)
-    torque_before = torque_log.before(stamps[0])
+    torque_stamps = torque_log.stamps_at(stamps, exact)
+    torque_before = torque_log.before(int(torque_stamps[0])) if torque_stamps is not None else None
     if torque_before is None:
         torque_before = np.zeros(4)
-    command_before = commands.before(stamps[0])
+    command_stamps = commands.stamps_at(stamps, exact)  # the command in effect at each sample
+    command_before = commands.before(int(command_stamps[0]))
+    before_stamps = commands.stamps[commands.stamps < command_stamps[0]]
     wheel_command = commands.at(stamps, exact)
     steps = step_status(contents, decode)
     solve, step, solved, compensated, reasons = _step_figures(steps, commands, stamps, exact)
@@ -209,6 +220,8 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         non_finite_commands=0,  # a logged non-finite command is counted by run_metrics from wheel_command itself
         tracker_reasons=reasons,
         previous_wheel_command=command_before,
+        command_time_s=(command_stamps - t0) / 1e9,
+        previous_command_time_s=(int(before_stamps.max()) - t0) / 1e9 if len(before_stamps) else None,
     )
 
 

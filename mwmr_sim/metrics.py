@@ -9,9 +9,10 @@ Definitions (also in the README):
   estimation error stays within 10 % of the disturbance's peak
   (``max_i,k |f_i,k|``) on every axis until the end; ``null`` for plain MPC.
 * ``constraint_violations``: samples where ``|u| > u_max``, ``|du| > du_max``,
-  ``|w| > w_max`` or ``|w_k - w_{k-1}| / (t_k - t_{k-1}) > a_max`` (1e-9
-  tolerance; in lockstep ``t_k - t_{k-1} = T``; before the first sample:
-  ``T`` and the command sent before it, zeros from rest).
+  ``|w| > w_max`` or ``|w_k - w_{k-1}| / dt_k > a_max`` (1e-9 tolerance),
+  ``dt_k`` the time between the two commands' stamps (``T`` in lockstep and
+  batch runs; before the first sample the command sent before it, zeros
+  from rest).
 * ``chattering_rad_s2``: total variation of the wheel commands per second,
   ``sum_k sum_i |w_i,k - w_i,k-1| / duration`` [rad/s^2] (what the drives
   and the gearboxes have to follow).
@@ -65,14 +66,20 @@ def convergence_time(time_s: np.ndarray, error: np.ndarray, peak: float) -> floa
     return float(time_s[last + 1]) if last + 1 < len(time_s) else None
 
 
-def _sample_intervals(time_s: np.ndarray, sample_time_s: float) -> np.ndarray:
-    """Time from each sample's predecessor [s] (N,): T for the first, T where the stamps do not increase.
+def _command_intervals(log: RunLog, sample_time_s: float) -> np.ndarray:
+    """Time between the commands in effect at consecutive samples [s] (N,), by their stamps.
 
-    A real-time log's samples are ``T`` apart only on average (timer jitter), and the controller limits
-    the wheel acceleration over the time that really passed: a rate computed over the nominal ``T``
-    would count a command ``0.3 ms`` late as a violation.
+    The controller limits the wheel acceleration over the time that really passed since its previous
+    command. A real-time log's commands are ``T`` apart only on average (timer jitter: a rate over the
+    nominal ``T`` would count a command 0.3 ms late as a violation), and its samples are the plant's
+    ticks, which may be faster than the commands (50 Hz odometry, 10 Hz control). ``T`` for the first
+    sample unless the log has the command before it, and ``T`` where the command did not change.
     """
-    dt = np.diff(time_s, prepend=time_s[0] - sample_time_s) if len(time_s) else np.zeros(0)
+    times = log.time_s if log.command_time_s is None else np.asarray(log.command_time_s, dtype=float)
+    if not len(times):
+        return np.zeros(0)
+    first = times[0] - sample_time_s if log.previous_command_time_s is None else log.previous_command_time_s
+    dt = np.diff(times, prepend=first)
     return np.where(dt > 0.0, dt, sample_time_s)
 
 
@@ -88,7 +95,7 @@ def run_metrics(log: RunLog, scenario: Scenario) -> dict[str, Any]:
     du_hi, du_lo = np.asarray(mpc.torque_rate_max_n_m), np.asarray(mpc.torque_rate_min_n_m)
     w = log.wheel_command
     before = np.zeros((1, 4)) if log.previous_wheel_command is None else np.reshape(log.previous_wheel_command, (1, 4))
-    dw = np.diff(np.vstack([before, w]), axis=0) / _sample_intervals(log.time_s, t_s)[:, None]
+    dw = np.diff(np.vstack([before, w]), axis=0) / _command_intervals(log, t_s)[:, None]
     violation = (
         np.any(log.torque > u_hi + TOLERANCE, axis=1)
         | np.any(log.torque < u_lo - TOLERANCE, axis=1)

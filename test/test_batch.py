@@ -58,6 +58,24 @@ def test_acceleration_violations_are_counted_over_the_real_sample_interval(recta
     assert broken["constraint_violations"] == 1
 
 
+def test_acceleration_is_checked_between_commands_when_the_samples_are_faster(rectangle_runs):
+    """A real-time log's samples can be the plant's 50 Hz ticks while the commands come at 10 Hz: a command
+    change is a rate over the time since the previous command, not over the 20 ms between two ticks."""
+    import dataclasses
+
+    scenario, logs = rectangle_runs
+    log, t, m = logs["avpsmo"], scenario.sample_time_s, 5
+    n = len(log.time_s)
+    held = {f.name: np.repeat(getattr(log, f.name), m, axis=0) for f in dataclasses.fields(log)
+            if isinstance(getattr(log, f.name), np.ndarray) and len(getattr(log, f.name)) == n}
+    held["torque_rate"] = np.diff(np.vstack([np.zeros((1, 4)), held["torque"]]), axis=0)
+    held["time_s"] = np.arange(n * m) * t / m
+    ticks = dataclasses.replace(log, **held, command_time_s=np.repeat(log.time_s, m))
+    assert run_metrics(ticks, scenario)["constraint_violations"] == 0
+    as_if_commands = dataclasses.replace(ticks, command_time_s=None)  # every tick taken for a command
+    assert run_metrics(as_if_commands, scenario)["constraint_violations"] > 0
+
+
 def test_observer_estimate_converges(rectangle_runs):
     scenario, logs = rectangle_runs
     m = run_metrics(logs["avpsmo"], scenario)
