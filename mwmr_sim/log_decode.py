@@ -209,7 +209,8 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         reference=reference_rows,
         wheel_command=wheel_command,
         disturbance=series("/sim/disturbance", twist, 3),
-        estimate=series("/disturbance_estimate", twist, 3),
+        # A non-finite estimate is the lockstep observer's "none for t_k": not fed forward, as zeros in the batch.
+        estimate=np.nan_to_num(series("/disturbance_estimate", twist, 3), nan=0.0, posinf=0.0, neginf=0.0),
         torque=torque,
         torque_rate=np.diff(np.vstack([torque_before, torque]), axis=0),
         solve_time_s=solve,

@@ -341,6 +341,86 @@ def test_realtime_encoder_observer_waits_for_the_joint_state_that_covers_the_odo
     assert np.abs(np.diff(moving, axis=0)).max() > 1e-6  # the estimates change: the comparison means something
 
 
+def test_lockstep_observer_answers_a_sample_it_has_no_estimate_for(node_processes, probe_factory):
+    """Lockstep: an estimate the observer refuses itself (here every non-zero one: a tiny plausibility limit)
+    restarts it, and the sample is still answered, with NaN -- "none for t_k", which the MPC's gate refuses --
+    so the MPC, which waits for an estimate stamped like the odometry, does not wait for ever."""
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    domain = next_domain_id()
+    observer = node_processes("mwmr_control.nodes.observer_node", "-p", "lockstep:=true", "-p",
+                              "estimate_limit_factor:=0.1", domain_id=domain)
+    probe = probe_factory(domain)
+    qos = contract_qos(True)
+    odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
+    command_pub = probe.node.create_publisher(JointState, "wheel_commands", qos)
+    estimates = {}
+    sub = probe.node.create_subscription(TwistStamped, "disturbance_estimate", lambda m: estimates.setdefault(
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, (m.twist.linear.x, m.twist.linear.y, m.twist.angular.z)),
+        qos)
+    assert probe.spin_until(lambda: odom_pub.get_subscription_count() and command_pub.get_subscription_count()
+                            and sub.get_publisher_count(), 30.0)
+    samples = [(k, np.array([0.05 * k, 0.0, 0.0])) for k in range(12)]  # 0.5 m/s while the wheels stand still
+    samples.append((12, np.array([50.0, 0.0, 0.0])))  # and a jump the gate refuses
+    for k, pose in samples:
+        stamp = (k + 1) * 100_000_000
+        odom_pub.publish(make_odometry(stamp, pose, np.zeros(3)))
+        command_pub.publish(make_joint_state(stamp, DEFAULT_WHEEL_JOINTS, velocity=np.zeros(4)))
+        assert probe.spin_until(lambda: stamp in estimates, 10.0), (k, estimates, observer.output())
+    answers = [estimates[(k + 1) * 100_000_000] for k, _ in samples]
+    assert np.all(np.isfinite(answers[0]))  # the first sample starts the observer: estimate 0
+    assert any(np.all(np.isnan(a)) for a in answers[1:-1]), answers  # a refused estimate: "none for t_k"
+    assert np.all(np.isnan(answers[-1]))  # refused odometry: "none for t_k"
+
+
+def test_lockstep_mpc_steps_uncompensated_on_an_estimate_it_refuses(node_processes, probe_factory):
+    """Lockstep: the MPC waits for the estimate stamped like the odometry. One it refuses -- NaN (the lockstep
+    observer's "none for t_k"), the wrong frame, bytes that do not decode but carry a stamp -- still answers
+    that stamp: the step runs uncompensated instead of waiting for ever (with the simulated base)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from mwmr_control.nodes.conversions import make_twist_stamped
+
+    domain = next_domain_id()
+    node_processes("mwmr_control.nodes.mpc_node", "-p", "lockstep:=true", domain_id=domain)
+    probe = probe_factory(domain)
+    qos = contract_qos(True)
+    odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
+    ref_pub = probe.node.create_publisher(MultiDOFJointTrajectory, "reference/trajectory", qos)
+    est_pub = probe.node.create_publisher(TwistStamped, "disturbance_estimate", qos)
+    commands, reasons = {}, {}
+    probe.node.create_subscription(JointState, "wheel_commands", lambda m: commands.setdefault(
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.velocity)), qos)
+    probe.node.create_subscription(DiagnosticArray, "mpc/status", lambda m: reasons.update(
+        {int(kv.value): r for s in m.status for kv in s.values if kv.key == "stamp_ns"
+         for r in [next(v.value for v in s.values if v.key == "reason")]}), qos)
+    assert probe.spin_until(lambda: all(p.get_subscription_count() for p in (odom_pub, ref_pub, est_pub)), 30.0)
+    reference = load_scenario("rectangle").reference
+    estimates = {
+        1: serialize_message(make_twist_stamped(100_000_000, np.array([0.1, 0.0, 0.0]))),
+        2: serialize_message(make_twist_stamped(200_000_000, np.full(3, np.nan))),
+        3: serialize_message(make_twist_stamped(300_000_000, np.array([0.1, 0.0, 0.0]), "some_other_frame")),
+        4: serialize_message(make_twist_stamped(400_000_000, np.array([0.1, 0.0, 0.0])))[:20],
+        5: serialize_message(make_twist_stamped(500_000_000, np.array([0.1, 0.0, 0.0]))),
+    }
+    for k, estimate in estimates.items():
+        stamp = k * 100_000_000
+        ref_pub.publish(make_reference_trajectory(stamp, reference.horizon(k * 0.1, 10, 0.1), 0.1))
+        odom_pub.publish(make_odometry(stamp, reference.horizon(k * 0.1, 0, 0.1)[0, :3], np.zeros(3)))
+        est_pub.publish(estimate)
+        assert probe.spin_until(lambda: stamp in commands and stamp in reasons, 10.0), (k, commands, reasons)
+    assert [reasons[k * 100_000_000] for k in estimates] == ["ok", "uncompensated", "uncompensated",
+                                                            "uncompensated", "ok"]
+    assert all(np.all(np.isfinite(c)) for c in commands.values())
+
+
 def test_lockstep_mpc_answers_malformed_odometry_with_a_brake(node_processes, probe_factory):
     """Bytes that do not decode as Odometry but carry a readable stamp: the lockstep MPC answers that stamp
     (the plant waits for it) with a brake, reason odom_malformed; a clean sample after it is tracked."""

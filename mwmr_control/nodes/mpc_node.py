@@ -288,15 +288,27 @@ class MpcNode(ExplainedParameters, LifecycleNode):
             return
         sample = self.diagnostics.decode(estimate_from_cdr, data, R.ESTIMATE_MALFORMED, "estimate")
         if sample is None:
+            self._no_estimate(header_stamp(data))
             return
         verdict = self.gate.judge_estimate(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
         if not verdict.accepted:
             self.diagnostics.set("inputs", verdict.reason, f"estimate rejected: {verdict.reason}")
+            self._no_estimate(sample.stamp_ns)
             return
         self._estimate, self._estimate_received = verdict.value, time.monotonic()
         if self.lockstep:
             self._lockstep_put("estimate", sample.stamp_ns, verdict.value)
+
+    def _no_estimate(self, stamp_ns: int | None) -> None:
+        """Lockstep: an estimate stamped ``stamp_ns`` that cannot be used still answers that stamp.
+
+        The step waits for an estimate stamped like its odometry; a refused one (wrong frame, not
+        finite: the observer's "none for t_k") lets it run uncompensated, as in real time, instead of
+        waiting for ever (and the simulated base with it).
+        """
+        if self.lockstep and stamp_ns is not None:
+            self._lockstep_put("estimate", stamp_ns, None)
 
     def _on_odom(self, data: bytes) -> None:
         self.diagnostics.arrived("odom")

@@ -10,7 +10,9 @@ summary (reason counts, input rates, adaptive gains, resets).
 Every input passes the core's input gate; the observer steps by the core's
 one rule (first sample, dt from stamps, gaps and a clock that goes back
 restart it); a non-finite or implausible estimate restarts it and nothing
-is published for that sample, so the MPC runs uncompensated and says so.
+is published for that sample, so the MPC runs uncompensated and says so
+(lockstep: NaN is published for it, "none for t_k", since the MPC waits for
+an estimate of every sample; refused odometry is answered the same way).
 
 Lockstep mode: odometry stamped ``t_k`` is processed once the wheel command
 stamped ``t_{k-1}`` (the one applied over the last sample) has arrived, so a
@@ -47,10 +49,14 @@ from mwmr_control.nodes.diagnostics import DiagnosticsReporter
 from mwmr_control.nodes.options import OBSERVER_NODE, ObserverNodeOptions
 from mwmr_control.nodes.params import ExplainedParameters, declare_schema, install_validator, refuse_unknown_parameters
 from mwmr_control.nodes.runtime import run_node
-from mwmr_control.nodes.wire import odometry_from_cdr, wheel_sample_from_cdr
+from mwmr_control.nodes.wire import header_stamp, odometry_from_cdr, wheel_sample_from_cdr
 from mwmr_control.observers import OBSERVERS, make_observer
 from mwmr_control.stepping import ObserverRunner, ObserverStepper, StepperConfig
 
+
+
+#: Lockstep: the estimate published for a sample that has none (refused by every consumer's gate).
+_NO_ESTIMATE = np.full(3, np.nan)
 
 
 class ObserverNode(ExplainedParameters, Node):
@@ -157,11 +163,13 @@ class ObserverNode(ExplainedParameters, Node):
         self.diagnostics.arrived("odom")
         sample = self.diagnostics.decode(odometry_from_cdr, data, R.ODOM_MALFORMED, "odometry")
         if sample is None:
+            self._no_estimate(header_stamp(data))
             return
         verdict = self.gate.judge_odometry(sample, self._now_ns())
         self.diagnostics.count(verdict.reason)
         if not verdict.accepted:
             self.diagnostics.set("inputs", verdict.reason, f"odometry rejected: {verdict.reason}")
+            self._no_estimate(sample.stamp_ns)
             return
         self._sample_clock_ns = max(self._sample_clock_ns, sample.stamp_ns)
         if verdict.reason == R.RELOCALISED:
@@ -239,6 +247,16 @@ class ObserverNode(ExplainedParameters, Node):
                 del self._commands[old]
 
     # --------------------------------------------------------------- estimate
+    def _no_estimate(self, stamp_ns: int | None) -> None:
+        """Lockstep: answer an odometry sample that gets no estimate (refused, or the estimate was) with NaN.
+
+        The lockstep MPC waits for an estimate stamped like its odometry; NaN is "none for t_k": its gate
+        refuses it and the step runs uncompensated (as in the batch runner and in real time), instead of
+        waiting for ever with the simulated base.
+        """
+        if self.lockstep and stamp_ns is not None:
+            self.estimate_pub.publish(self._estimate_writer.fill(stamp_ns, _NO_ESTIMATE))
+
     def _process(self, stamp: int, pose: np.ndarray, wheels: np.ndarray) -> None:
         reason, estimate = self.runner.update(stamp, pose, wheels)
         self._last_stamp = stamp
@@ -252,6 +270,7 @@ class ObserverNode(ExplainedParameters, Node):
             self.get_logger().error("observer estimate non-finite or implausible: restarting it",
                                     throttle_duration_sec=2.0)
             self.diagnostics.set("estimate", reason, "observer restarted: estimate was non-finite or implausible")
+            self._no_estimate(stamp)
             return
         if reason in (R.OBSERVER_GAP, R.OBSERVER_CLOCK_BACK):
             self.get_logger().warn(f"{reason}: observer restarted")
