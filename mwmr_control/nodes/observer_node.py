@@ -111,6 +111,7 @@ class ObserverNode(ExplainedParameters, Node):
         # Real time, joint_states: (stamp, pose) of an odometry sample whose covering joint state has not come yet.
         self._waiting: tuple[int, np.ndarray] | None = None
         self._last_stamp: int | None = None
+        self._answered: int | None = None  # stamp of the newest estimate published (lockstep: or NaN)
 
     def _reconfigure(self, touched: set[type]) -> None:
         """New gains restart the observer (its adaptive gains and states); new timeouts apply at once."""
@@ -254,7 +255,9 @@ class ObserverNode(ExplainedParameters, Node):
         refuses it and the step runs uncompensated (as in the batch runner and in real time), instead of
         waiting for ever with the simulated base.
         """
-        if self.lockstep and stamp_ns is not None:
+        # (Not for a sample answered already: the plant republishes a sample when nothing new was delivered.)
+        if self.lockstep and stamp_ns is not None and stamp_ns != self._answered:
+            self._answered = stamp_ns
             self.estimate_pub.publish(self._estimate_writer.fill(stamp_ns, _NO_ESTIMATE))
 
     def _process(self, stamp: int, pose: np.ndarray, wheels: np.ndarray) -> None:
@@ -274,6 +277,7 @@ class ObserverNode(ExplainedParameters, Node):
             return
         if reason in (R.OBSERVER_GAP, R.OBSERVER_CLOCK_BACK):
             self.get_logger().warn(f"{reason}: observer restarted")
+        self._answered = stamp
         self.estimate_pub.publish(self._estimate_writer.fill(stamp, estimate))
         counters = self.observer.counters()
         self.diagnostics.set("estimate", R.OK, f"{self.name_} estimating", stamp_ns=stamp,
