@@ -448,8 +448,8 @@ def main() -> int:
     nice = {} if args.fifo else dict(OFF_PATH_NICENESS)  # as mwmr sim --realtime (under FIFO: --rt-priority's steps)
     for item in args.nice:
         node, _, step = item.partition("=")
-        if node not in MODULES or not step.isdigit() or int(step) > 19:
-            parser.error(f"--nice {item!r}: expected NODE=N with NODE one of {', '.join(MODULES)} and N 0 to 19")
+        if node not in MODULES or not step.isdigit():
+            parser.error(f"--nice {item!r}: expected NODE=N with NODE one of {', '.join(MODULES)}")
         nice[node] = int(step)
     if nice:
         print("lowered priority: " + ", ".join(f"{n} by {v}" for n, v in nice.items()))

@@ -22,6 +22,6 @@
     # JSON object {name: {key: value}} stored as MCAP metadata (scenario, parameters); read-only
     metadata_json: ''
     # raise the process's nice value by this at start, so the recorder yields the CPU to the control loop (real
-    #   time; mwmr sim --realtime uses 10). Keep 0 when the machine is saturated (lockstep): a starved recorder
-    #   can fall behind its queue [1]; an integer in [0, 19]; read-only
+    #   time; mwmr sim --realtime starts it at nice 19 instead). Keep 0 when the machine is saturated
+    #   (lockstep): a starved recorder can fall behind its queue [1]; an integer in [0, 19]; read-only
     niceness: 0

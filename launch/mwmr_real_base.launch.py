@@ -29,7 +29,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from mwmr_control.scheduling import MAX_FIFO_PRIORITY, OFF_PATH_NICENESS, fifo_priority
+from mwmr_control.scheduling import MAX_FIFO_PRIORITY, MAX_NICENESS, OFF_PATH_NICENESS, checked_niceness, fifo_priority
 
 PACKAGE = "mwmr_control"
 EXECUTABLES = ("observer_node", "mpc_node")
@@ -49,7 +49,7 @@ ARGUMENTS = (
     ("use_sim_time", "false", "use /clock"),
     ("rt_priority", "0", "SCHED_FIFO priority of mpc_node (1-98; the observer 10 lower, as mwmr sim --rt-priority); "
                          "0: the normal scheduler. Needs root, CAP_SYS_NICE or an rtprio limit"),
-    ("observer_nice", "0", "nice value of observer_node under the normal scheduler (0-19; mwmr sim --realtime uses "
+    ("observer_nice", "0", "nice value of observer_node under the normal scheduler (mwmr sim --realtime uses "
                            f"{OFF_PATH_NICENESS['observer_node']}: it is off the odometry -> command path); "
                            "ignored with rt_priority"),
 )
@@ -62,25 +62,24 @@ def _prefix(priority: int, nice: int = 0) -> dict:
     return {"prefix": f"nice -n {nice}"} if nice > 0 else {}
 
 
+def _int_argument(value: dict, name: str, allowed: str) -> int:
+    """The integer launch argument ``name``; a ValueError naming it, its value and ``allowed`` otherwise."""
+    try:
+        return int(value[name])
+    except ValueError:
+        raise ValueError(f"{name}:={value[name]} is invalid: allowed {allowed}") from None
+
+
 def _nodes(context, *args, **kwargs):
     """The two nodes, built once the launch arguments are known (an empty file argument means the default)."""
     share = get_package_share_directory(PACKAGE)
     value = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     common = {"use_sim_time": value["use_sim_time"].lower() == "true"}
-    refused = f"rt_priority:={value['rt_priority']} is invalid: allowed 0 (off) or 1 to {MAX_FIFO_PRIORITY}"
-    try:
-        priority = int(value["rt_priority"])
-    except ValueError:
-        raise ValueError(refused) from None
+    allowed = f"0 (off) or 1 to {MAX_FIFO_PRIORITY}"
+    priority = _int_argument(value, "rt_priority", allowed)
     if not 0 <= priority <= MAX_FIFO_PRIORITY:
-        raise ValueError(refused)
-    refused = f"observer_nice:={value['observer_nice']} is invalid: allowed 0 to 19"
-    try:
-        observer_nice = int(value["observer_nice"])
-    except ValueError:
-        raise ValueError(refused) from None
-    if not 0 <= observer_nice <= 19:
-        raise ValueError(refused)
+        raise ValueError(f"rt_priority:={priority} is invalid: allowed {allowed}")
+    observer_nice = checked_niceness(_int_argument(value, "observer_nice", f"0 to {MAX_NICENESS}"), "observer_nice:=")
 
     def params(node: str, given: str, extra: dict) -> list:
         return [given or os.path.join(share, "config", f"{node}.yaml"), {**common, **extra}]

@@ -23,8 +23,10 @@ from mwmr_control.validation import ConfigError
 MAX_FIFO_PRIORITY = 98
 #: Nodes off the odometry -> command path run this many priority steps lower (SCHED_FIFO).
 OFF_PATH_PRIORITY_STEP = {"observer_node": 10, "recorder_node": 10}
+#: Largest nice value (the lowest priority under the normal scheduler).
+MAX_NICENESS = 19
 #: Nodes off the odometry -> command path run at this nice value (real time under the normal scheduler).
-OFF_PATH_NICENESS = {"observer_node": 19, "recorder_node": 19}
+OFF_PATH_NICENESS = {"observer_node": MAX_NICENESS, "recorder_node": MAX_NICENESS}
 
 
 def fifo_priority(node: str, priority: int, what: str = "--rt-priority") -> int:
@@ -39,3 +41,16 @@ def fifo_priority(node: str, priority: int, what: str = "--rt-priority") -> int:
         raise ConfigError(f"{what} {priority} is invalid: allowed 1 to {MAX_FIFO_PRIORITY} (SCHED_FIFO "
                           "priorities; 99 is the kernel's own)")
     return max(1, priority - OFF_PATH_PRIORITY_STEP.get(node, 0))
+
+
+def checked_niceness(value: int, what: str) -> int:
+    """``value`` as a nice increment (0..MAX_NICENESS: a node may lower its priority, never raise it).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``what``, the value and the allowed range.
+    """
+    if not 0 <= value <= MAX_NICENESS:
+        raise ConfigError(f"{what} {value} is invalid: allowed 0 to {MAX_NICENESS}")
+    return value

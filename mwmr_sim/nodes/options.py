@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from mwmr_control.model import DEFAULT_WHEEL_JOINTS
 from mwmr_control.nodes.options import WHEEL_NAMES_TEXT, require_distinct_joints
+from mwmr_control.scheduling import MAX_NICENESS, OFF_PATH_NICENESS
 from mwmr_control.schema import NodeSchema, Section, param, validate_fields
 from mwmr_sim.mcap_io import COMPRESSION
 from mwmr_sim.plant import PlantConfig
@@ -69,9 +70,10 @@ class RecorderOptions:
     metadata_json: str = param("", "JSON object {name: {key: value}} stored as MCAP metadata (scenario, parameters)",
                                read_only=True)
     niceness: int = param(0, "raise the process's nice value by this at start, so the recorder yields the CPU to "
-                             "the control loop (real time; mwmr sim --realtime uses 10). Keep 0 when the machine "
-                             "is saturated (lockstep): a starved recorder can fall behind its queue", "1",
-                          lower=0, upper=19, read_only=True)
+                             "the control loop (real time; mwmr sim --realtime starts it at nice "
+                             f"{OFF_PATH_NICENESS['recorder_node']} instead). Keep 0 when the machine is saturated "
+                             "(lockstep): a starved recorder can fall behind its queue", "1",
+                          lower=0, upper=MAX_NICENESS, read_only=True)
 
     def __post_init__(self) -> None:
         validate_fields(self)

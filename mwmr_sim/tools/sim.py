@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "body twist (TwistStamped on cmd_vel, as mecanum_drive_controller takes)")
     parser.add_argument("--realtime", action="store_true",
                         help="real-time mode: the plant steps on a wall timer instead of waiting for commands; the "
-                             "observer and the recorder run at nice 19 (off the odometry -> command path)")
+                             "observer and the recorder run at nice "
+                             f"{max(OFF_PATH_NICENESS.values())} (off the odometry -> command path)")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="PRIO",
                         help="with --realtime: run the nodes under SCHED_FIFO at PRIO (1-98), the observer and the "
                              "recorder 10 lower (they are off the odometry -> command path), as a real base's "
