@@ -62,15 +62,11 @@ class TopicSeries:
 
     def at(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
         """Values at ``stamps``: exact matches, or the newest earlier sample."""
-        idx = self._index(stamps, exact)
+        idx = self.index_at(stamps, exact)
         return None if idx is None else self.values[idx]
 
-    def stamps_at(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
-        """The stamps [ns] of the samples :meth:`at` picks."""
-        idx = self._index(stamps, exact)
-        return None if idx is None else self.stamps[idx]
-
-    def _index(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
+    def index_at(self, stamps: np.ndarray, exact: bool) -> np.ndarray | None:
+        """Indices of the samples :meth:`at` picks (None: no samples, or not every stamp exact)."""
         if len(self.stamps) == 0:
             return None
         order = np.argsort(self.stamps, kind="stable")
@@ -84,12 +80,10 @@ class TopicSeries:
         idx = np.clip(np.searchsorted(s, stamps, side="right") - 1, 0, len(s) - 1)
         return order[idx]
 
-    def before(self, stamp: int) -> np.ndarray | None:
-        """The value of the newest sample stamped before ``stamp`` [ns], or None."""
-        earlier = self.stamps < stamp
-        if not earlier.any():
-            return None
-        return self.values[np.flatnonzero(earlier)[np.argmax(self.stamps[earlier])]]
+    def index_before(self, stamp: int) -> int | None:
+        """Index of the newest sample stamped before ``stamp`` [ns], or None."""
+        earlier = np.flatnonzero(self.stamps < stamp)
+        return int(earlier[np.argmax(self.stamps[earlier])]) if len(earlier) else None
 
 
 def decode_series(contents: LogContents, decode: Callable, topic: str, extract: Callable[[Any], list[float]],
@@ -165,12 +159,15 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
     stamps = stamps[keep]
     n = len(stamps)
 
+    def picked(s: TopicSeries) -> np.ndarray | None:
+        """Indices of ``s``'s samples at the rows: exact when the rows are, else the newest earlier."""
+        idx = s.index_at(stamps, exact)
+        return s.index_at(stamps, exact=False) if idx is None and exact else idx
+
     def series(topic: str, extract: Callable, width: int) -> np.ndarray:
         s = decode_series(contents, decode, topic, extract, width)
-        values = s.at(stamps, exact) if len(s.stamps) else None
-        if values is None and exact and len(s.stamps):
-            values = s.at(stamps, exact=False)
-        return np.zeros((n, width)) if values is None else values
+        idx = picked(s)
+        return np.zeros((n, width)) if idx is None else s.values[idx]
 
     def reference_state(m: Any) -> list[float]:
         p, phi = m.pose.pose.position, yaw(m.pose.pose.orientation)
@@ -186,18 +183,16 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
     else:
         reference_rows = series("/reference/odom", reference_state, 6)
     twist = lambda m: [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z]  # noqa: E731
-    torque = series("/mpc/torque", _wheels(wheel_joints, "effort"), 4)
-    # What the controller sent before the first sample's command and torque (a real-time log starts while it
-    # already runs: its first sample is not its first step); zeros when nothing was (the base starts at rest).
     torque_log = decode_series(contents, decode, "/mpc/torque", _wheels(wheel_joints, "effort"), 4)
-    torque_stamps = torque_log.stamps_at(stamps, exact)
-    torque_before = torque_log.before(int(torque_stamps[0])) if torque_stamps is not None else None
-    if torque_before is None:
-        torque_before = np.zeros(4)
-    command_stamps = commands.stamps_at(stamps, exact)  # the command in effect at each sample
-    command_before = commands.before(int(command_stamps[0]))
-    before_stamps = commands.stamps[commands.stamps < command_stamps[0]]
-    wheel_command = commands.at(stamps, exact)
+    torque_idx = picked(torque_log)
+    torque = np.zeros((n, 4)) if torque_idx is None else torque_log.values[torque_idx]
+    command_idx = picked(commands)  # the command in effect at each row
+    wheel_command = commands.values[command_idx]
+    # What the controller sent before the first row's command and torque (a real-time log starts while it
+    # already runs: its first row is not its first step); zeros when nothing was (the base starts at rest).
+    before = None if torque_idx is None else torque_log.index_before(int(torque_log.stamps[torque_idx[0]]))
+    torque_before = np.zeros(4) if before is None else torque_log.values[before]
+    command_before = commands.index_before(int(commands.stamps[command_idx[0]]))
     steps = step_status(contents, decode)
     solve, step, solved, compensated, reasons = _step_figures(steps, commands, stamps, exact)
     return RunLog(
@@ -220,9 +215,9 @@ def run_log_from_contents(contents: LogContents, controller: str, scenario_name:
         compensated=compensated,
         non_finite_commands=0,  # a logged non-finite command is counted by run_metrics from wheel_command itself
         tracker_reasons=reasons,
-        previous_wheel_command=command_before,
-        command_time_s=(command_stamps - t0) / 1e9,
-        previous_command_time_s=(int(before_stamps.max()) - t0) / 1e9 if len(before_stamps) else None,
+        previous_wheel_command=None if command_before is None else commands.values[command_before],
+        command_time_s=(commands.stamps[command_idx] - t0) / 1e9,
+        previous_command_time_s=None if command_before is None else (int(commands.stamps[command_before]) - t0) / 1e9,
     )
 
 
