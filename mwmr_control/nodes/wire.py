@@ -304,21 +304,20 @@ def _marker_template(msg: Any, set_markers: Any, count: int) -> tuple[bytes, lis
     those fields' place.
     """
     zero = serialize_message(msg)
-    zero = zero[:_wire_length(zero, type(msg))]
+    length = _wire_length(zero, type(msg))
     markers = (np.arange(1, count + 1, dtype=float) * math.pi * 1e-300).tolist()
     set_markers(msg, markers)
     raw = serialize_message(msg)
-    raw = raw[:len(zero)]
-    if raw[:2] != CDR_LE or len(raw) != len(zero) or _wire_length(raw, type(msg)) != len(zero):
+    if raw[:2] != CDR_LE or _wire_length(raw, type(msg)) != length:
         raise RuntimeError(f"rclpy serialised with encapsulation {raw[:4]!r} (expected XCDR1 LE) or the markers "
                            "changed the layout")
-    payload = np.frombuffer(raw[_HEADER:_HEADER + (len(raw) - _HEADER) // 8 * 8], dtype="<f8").tolist()
+    payload = np.frombuffer(raw[_HEADER:_HEADER + (length - _HEADER) // 8 * 8], dtype="<f8").tolist()
     where: dict[float, list[int]] = {}
     for i, value in enumerate(payload):
         where.setdefault(value, []).append(_HEADER + 8 * i)
     if any(len(where.get(v, ())) != 1 for v in markers):
         raise RuntimeError(f"{type(msg).__name__} template: a marker double is missing or repeated")
-    return zero, [where[v][0] for v in markers]
+    return zero[:length], [where[v][0] for v in markers]
 
 
 def _wire_length(raw: bytes, msg_type: Any) -> int:
