@@ -375,15 +375,27 @@ def test_lockstep_observer_answers_a_sample_it_has_no_estimate_for(node_processe
     assert np.all(np.isnan(answers[-1]))  # refused odometry: "none for t_k"
 
 
+def watch_mpc_answers(probe, qos) -> tuple[dict, dict]:
+    """The MPC's wheel commands {stamp: velocities} and its step reasons {stamp: reason}, filled as they arrive."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+
+    commands, reasons = {}, {}
+    probe.node.create_subscription(JointState, "wheel_commands", lambda m: commands.setdefault(
+        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.velocity)), qos)
+    probe.node.create_subscription(DiagnosticArray, "mpc/status", lambda m: reasons.update(
+        {int(kv.value): r for s in m.status for kv in s.values if kv.key == "stamp_ns"
+         for r in [next(v.value for v in s.values if v.key == "reason")]}), qos)
+    return commands, reasons
+
+
 def test_lockstep_mpc_steps_uncompensated_on_an_estimate_it_refuses(node_processes, probe_factory):
     """Lockstep: the MPC waits for the estimate stamped like the odometry. One it refuses -- NaN (the lockstep
     observer's "none for t_k"), the wrong frame, bytes that do not decode but carry a stamp -- still answers
     that stamp: the step runs uncompensated instead of waiting for ever (with the simulated base)."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from mwmr_control.nodes.conversions import make_twist_stamped
@@ -395,12 +407,7 @@ def test_lockstep_mpc_steps_uncompensated_on_an_estimate_it_refuses(node_process
     odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
     ref_pub = probe.node.create_publisher(MultiDOFJointTrajectory, "reference/trajectory", qos)
     est_pub = probe.node.create_publisher(TwistStamped, "disturbance_estimate", qos)
-    commands, reasons = {}, {}
-    probe.node.create_subscription(JointState, "wheel_commands", lambda m: commands.setdefault(
-        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.velocity)), qos)
-    probe.node.create_subscription(DiagnosticArray, "mpc/status", lambda m: reasons.update(
-        {int(kv.value): r for s in m.status for kv in s.values if kv.key == "stamp_ns"
-         for r in [next(v.value for v in s.values if v.key == "reason")]}), qos)
+    commands, reasons = watch_mpc_answers(probe, qos)
     assert probe.spin_until(lambda: all(p.get_subscription_count() for p in (odom_pub, ref_pub, est_pub)), 30.0)
     reference = load_scenario("rectangle").reference
     estimates = {
@@ -424,10 +431,8 @@ def test_lockstep_mpc_steps_uncompensated_on_an_estimate_it_refuses(node_process
 def test_lockstep_mpc_answers_malformed_odometry_with_a_brake(node_processes, probe_factory):
     """Bytes that do not decode as Odometry but carry a readable stamp: the lockstep MPC answers that stamp
     (the plant waits for it) with a brake, reason odom_malformed; a clean sample after it is tracked."""
-    from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     domain = next_domain_id()
@@ -437,12 +442,7 @@ def test_lockstep_mpc_answers_malformed_odometry_with_a_brake(node_processes, pr
     qos = contract_qos(True)
     odom_pub = probe.node.create_publisher(Odometry, "odom", qos)
     ref_pub = probe.node.create_publisher(MultiDOFJointTrajectory, "reference/trajectory", qos)
-    commands, reasons = {}, {}
-    probe.node.create_subscription(JointState, "wheel_commands", lambda m: commands.setdefault(
-        m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.velocity)), qos)
-    probe.node.create_subscription(DiagnosticArray, "mpc/status", lambda m: reasons.update(
-        {int(kv.value): r for s in m.status for kv in s.values if kv.key == "stamp_ns"
-         for r in [next(v.value for v in s.values if v.key == "reason")]}), qos)
+    commands, reasons = watch_mpc_answers(probe, qos)
     assert probe.spin_until(lambda: odom_pub.get_subscription_count() and ref_pub.get_subscription_count(), 30.0)
     reference = load_scenario("rectangle").reference
     for k, malformed in [(1, False), (2, True), (3, False)]:
